@@ -1,0 +1,158 @@
+"""Rectified stereo camera: the model ``z = K_s π(oTi T⁻¹ m̲)``, its Jacobians, triangulation.
+
+Frames: ``T = world_T_imu``; ``cam_T_imu`` (the report's ``oTi``) maps IMU coordinates
+to the left camera's optical frame (x right, y down, z forward). An observation is
+``z = [uL, vL, uR, vR]`` in pixels. Everything is vectorized over leading axes.
+
+>>> import numpy as np
+>>> Ks = stereo_matrix(np.array([[500., 0, 320], [0, 500, 240], [0, 0, 1]]), 0.5)
+>>> pixels(Ks, np.array([1.0, 0.5, 10.0]))
+array([370., 265., 345., 265.])
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .lie import odot
+
+__all__ = [
+    "stereo_matrix",
+    "pi",
+    "dpi_dq",
+    "pixels",
+    "observe",
+    "Observation",
+    "triangulate",
+    "TriangulationLimits",
+]
+
+
+def stereo_matrix(K, b: float) -> np.ndarray:
+    """The 4x4 stereo calibration ``K_s`` from the 3x3 intrinsics ``K`` and baseline ``b`` (m):
+    ``[[fsu,0,cu,0],[0,fsv,cv,0],[fsu,0,cu,-fsu·b],[0,fsv,cv,0]]``."""
+    K = np.asarray(K, dtype=float)
+    if K.shape != (3, 3):
+        raise ValueError(f"stereo_matrix: K must be 3x3, got shape {K.shape}")
+    if not b > 0:
+        raise ValueError(f"stereo_matrix: baseline b must be > 0 m, got {b}")
+    fsu, fsv, cu, cv = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
+    return np.array([
+        [fsu, 0.0, cu, 0.0],
+        [0.0, fsv, cv, 0.0],
+        [fsu, 0.0, cu, -fsu * b],
+        [0.0, fsv, cv, 0.0],
+    ])
+
+
+def pi(q) -> np.ndarray:
+    """Projection ``π(q) = q / q₃`` of homogeneous optical-frame points, (..., 4) -> (..., 4)."""
+    q = np.asarray(q, dtype=float)
+    return q / q[..., 2:3]
+
+
+def dpi_dq(q) -> np.ndarray:
+    """Jacobian of π, (..., 4) -> (..., 4, 4):
+    ``(1/q₃) [[1,0,-q₁/q₃,0],[0,1,-q₂/q₃,0],[0,0,0,0],[0,0,-q₄/q₃,1]]``.
+
+    The report prints ``-q₄/q₂`` in the last row, and many solutions drop the leading
+    ``1/q₃``: both are wrong (DESIGN §1, erratum 1)."""
+    q = np.asarray(q, dtype=float)
+    inv3 = 1.0 / q[..., 2]
+    J = np.zeros(q.shape[:-1] + (4, 4))
+    J[..., 0, 0] = inv3
+    J[..., 1, 1] = inv3
+    J[..., 3, 3] = inv3
+    J[..., 0, 2] = -q[..., 0] * inv3 * inv3
+    J[..., 1, 2] = -q[..., 1] * inv3 * inv3
+    J[..., 3, 2] = -q[..., 3] * inv3 * inv3
+    return J
+
+
+def pixels(K_s, p_cam) -> np.ndarray:
+    """Stereo pixels of optical-frame points: (..., 3) -> (..., 4) ``[uL, vL, uR, vR]``."""
+    p_cam = np.asarray(p_cam, dtype=float)
+    q = np.concatenate([p_cam, np.ones(p_cam.shape[:-1] + (1,))], axis=-1)
+    return pi(q) @ np.asarray(K_s).T
+
+
+@dataclass
+class Observation:
+    """Predicted stereo observations of k landmarks from one pose, with Jacobians.
+
+    z: (k, 4) predicted pixels; q: (k, 4) homogeneous optical-frame points;
+    H_pose: (k, 4, 6) w.r.t. a right perturbation of ``world_T_imu`` (twist ``[v; ω]``);
+    H_map: (k, 4, 3) w.r.t. the world landmark position."""
+
+    z: np.ndarray
+    q: np.ndarray
+    H_pose: np.ndarray
+    H_map: np.ndarray
+
+
+def observe(K_s, cam_T_imu, world_T_imu, m) -> Observation:
+    """Predict ``z = K_s π(oTi μ⁻¹ m̲)`` for world points m (k, 3) seen from one pose (4, 4).
+
+    Landmark block: ``K_s dπ/dq(q) oTi μ⁻¹ Pᵀ`` (4x3);
+    pose block: ``-K_s dπ/dq(q) oTi (μ⁻¹ m̲)^⊙`` (4x6)."""
+    m = np.asarray(m, dtype=float)
+    T = np.asarray(world_T_imu, dtype=float)
+    R, p = T[:3, :3], T[:3, 3]
+    s = (m - p) @ R  # μ⁻¹ m̲ in IMU coordinates, (k, 3): Rᵀ (m - p)
+    s_h = np.concatenate([s, np.ones((len(s), 1))], axis=1)
+    q = s_h @ np.asarray(cam_T_imu).T
+    A = np.asarray(K_s) @ dpi_dq(q)  # (k, 4, 4)
+    Ao = A @ np.asarray(cam_T_imu)  # K_s dπ oTi, (k, 4, 4)
+    H_map = Ao[:, :, :3] @ R.T  # oTi μ⁻¹ Pᵀ = oTi[:, :3] Rᵀ
+    H_pose = -Ao @ odot(s_h)
+    z = pi(q) @ np.asarray(K_s).T
+    return Observation(z=z, q=q, H_pose=H_pose, H_map=H_map)
+
+
+@dataclass(frozen=True)
+class TriangulationLimits:
+    """Which stereo observations are triangulated.
+
+    min_disparity: px; smaller disparities are rejected (``d <= 0`` always is).
+    min_depth, max_depth: m; a KITTI-like rig (f ≈ 550 px, b = 0.6 m) has a depth
+    standard deviation of ``z² σ_d / (f b)``, about 1.5 m at 30 m for σ_d = 1 px, so
+    points beyond ``max_depth`` carry little information and mostly noise."""
+
+    min_disparity: float = 1.0
+    min_depth: float = 1.0
+    max_depth: float = 60.0
+
+
+def triangulate(z, K, b: float, limits: TriangulationLimits | None = None):
+    """Rectified stereo triangulation of (..., 4) pixels ``[uL, vL, uR, vR]``.
+
+    ``d = uL - uR``, ``z = fsu·b/d``, ``x = (uL-cu)·z/fsu``, ``y = (vL-cv)·z/fsv``.
+    Returns ``(p_cam (..., 3), J (..., 3, 4) = dp/dz, valid (...,) bool)``; invalid
+    entries (disparity or depth outside ``limits``) hold NaN in p and J."""
+    limits = limits or TriangulationLimits()
+    z = np.asarray(z, dtype=float)
+    K = np.asarray(K, dtype=float)
+    fsu, fsv, cu, cv = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
+    uL, vL, uR = z[..., 0], z[..., 1], z[..., 2]
+    d = uL - uR
+    valid = d > max(limits.min_disparity, 0.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        depth = np.where(valid, fsu * b / np.where(valid, d, 1.0), np.nan)
+        valid &= (depth >= limits.min_depth) & (depth <= limits.max_depth)
+        x = (uL - cu) * depth / fsu
+        y = (vL - cv) * depth / fsv
+        p = np.stack([x, y, depth], axis=-1)
+        J = np.zeros(z.shape[:-1] + (3, 4))
+        dz_dd = -depth / d  # d(fb/d)/dd
+        # x = (uL - cu) z / fsu, y = (vL - cv) z / fsv, z = fsu b / (uL - uR)
+        J[..., 2, 0], J[..., 2, 2] = dz_dd, -dz_dd
+        J[..., 0, 0] = depth / fsu + (uL - cu) / fsu * dz_dd
+        J[..., 0, 2] = -(uL - cu) / fsu * dz_dd
+        J[..., 1, 0] = (vL - cv) / fsv * dz_dd
+        J[..., 1, 2] = -(vL - cv) / fsv * dz_dd
+        J[..., 1, 1] = depth / fsv
+    p[~valid] = np.nan
+    J[~valid] = np.nan
+    return p, J, valid
