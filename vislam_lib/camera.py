@@ -16,7 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .lie import odot
+from .lie import hat, odot
 
 __all__ = [
     "stereo_matrix",
@@ -27,6 +27,7 @@ __all__ = [
     "Observation",
     "triangulate",
     "TriangulationLimits",
+    "landmark_from_stereo",
 ]
 
 
@@ -137,7 +138,7 @@ def triangulate(z, K, b: float, limits: TriangulationLimits | None = None):
     fsu, fsv, cu, cv = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
     uL, vL, uR = z[..., 0], z[..., 1], z[..., 2]
     d = uL - uR
-    valid = d > max(limits.min_disparity, 0.0)
+    valid = (d > 0) & (d >= limits.min_disparity)
     with np.errstate(divide="ignore", invalid="ignore"):
         depth = np.where(valid, fsu * b / np.where(valid, d, 1.0), np.nan)
         valid &= (depth >= limits.min_depth) & (depth <= limits.max_depth)
@@ -156,3 +157,24 @@ def triangulate(z, K, b: float, limits: TriangulationLimits | None = None):
     p[~valid] = np.nan
     J[~valid] = np.nan
     return p, J, valid
+
+
+def landmark_from_stereo(z, K, b: float, world_T_imu, imu_T_cam,
+                         limits: TriangulationLimits | None = None):
+    """Initialize world landmarks from stereo pixels z (k, 4) seen from ``world_T_imu``.
+
+    ``m = μ iTc p_c(z)``. Returns ``(m (k, 3), J_pose (k, 3, 6), J_z (k, 3, 4), valid (k,))``
+    with ``J_pose = R [I, -s^]`` (s = iTc p_c, right perturbation of μ) and
+    ``J_z = R R_ic dp_c/dz``, so a new landmark's covariance is
+    ``J_pose Σ_pp J_poseᵀ + J_z V J_zᵀ`` and its cross-covariance ``J_pose Σ_p·``."""
+    p_c, J_c, valid = triangulate(z, K, b, limits)
+    T = np.asarray(world_T_imu, dtype=float)
+    X = np.asarray(imu_T_cam, dtype=float)
+    R = T[:3, :3]
+    s = p_c @ X[:3, :3].T + X[:3, 3]  # IMU coordinates
+    m = s @ R.T + T[:3, 3]
+    J_pose = np.zeros(s.shape[:-1] + (3, 6))
+    J_pose[..., :, :3] = R
+    J_pose[..., :, 3:] = -R @ hat(s)
+    J_z = (R @ X[:3, :3]) @ J_c
+    return m, J_pose, J_z, valid
