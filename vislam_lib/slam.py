@@ -234,17 +234,60 @@ def _landmark_cols(slots):
     return 6 + 3 * slots[:, None] + np.arange(3)  # (k, 3)
 
 
+def _jacobians(st: _JointState, obs):
+    """(H_pose (k, 4, 6), H_map (k, 4, 3)) in the filter's error coordinates."""
+    if not st.invariant:
+        return obs.H_pose, obs.H_map
+    # invariant: y = Rᵀ(m - p) ≈ ŷ + R̂ᵀ(ζ - ρ), no dependence on the rotation error
+    Hp = np.zeros_like(obs.H_pose)
+    Hp[:, :, :3] = -obs.H_map
+    return Hp, obs.H_map
+
+
+def _retract(invariant: bool, mu, lm, delta):
+    """Apply a correction δ = [δ_pose (6); δ_landmarks (3k)] to a pose and k landmarks.
+    Standard: ``μ exp(δ_p^)``, ``m + δ_m``. Invariant: ``X ← exp(δ^) X`` on SE_{1+k}(3)."""
+    dm = delta[6:].reshape(-1, 3)
+    if invariant:
+        phi = delta[3:6]
+        return (exp_se3(delta[:6]) @ mu,
+                lm @ exp_so3(phi).T + dm @ left_jacobian_so3(phi).T)
+    return mu @ exp_se3(delta[:6]), lm + dm
+
+
+def _stacked(Hp, Hm, PHt_rows, k):
+    """``H X`` for the structured H (pose block, one landmark block per observation) and a
+    (6 + 3k, m') matrix X of rows at [pose, landmark of obs 1, ...]: returns (4k, m')."""
+    out = Hp.reshape(4 * k, 6) @ PHt_rows[:6]
+    out += np.einsum("kij,kjm->kim", Hm, PHt_rows[6:].reshape(k, 3, -1)).reshape(4 * k, -1)
+    return out
+
+
+def _sigma_Ht(Sigma_rows, Hp, Hm, k):
+    """``Σ[rows, touched] Hᵀ`` from the touched columns only: (n_rows, 4k)."""
+    PHt = Sigma_rows[:, :6] @ Hp.reshape(4 * k, 6).T
+    PHt += np.einsum("nkj,kij->nki", Sigma_rows[:, 6:].reshape(len(Sigma_rows), k, 3),
+                     Hm).reshape(-1, 4 * k)
+    return PHt
+
+
+def _cholesky(S, t, what):
+    try:
+        return cholesky(S, lower=True, check_finite=False)
+    except LinAlgError as err:
+        raise FilterHealthError(f"step {t}: the innovation covariance S = H Σ Hᵀ + V of "
+                                f"{what} ({S.shape[0]}x{S.shape[0]}) is not positive definite"
+                                ) from err
+
+
 def _update(st: _JointState, slots, z, K_s, cTi, V, gate, t):
-    """Gate, then one joint update with the accepted observations. Returns
-    (nis of accepted, post-update reprojection of accepted, #gated out, #behind camera)."""
+    """Gate, then one joint update with the accepted observations.
+    Returns (nis of accepted, post-update reprojection of accepted, #gated, #behind)."""
     S_ = st.Sigma
     obs = observe(K_s, cTi, st.mu, st.lm[slots])
     front = obs.q[:, 2] > 0
     r = z - obs.z
-    Hp, Hm = obs.H_pose, obs.H_map
-    if st.invariant:  # y = Rᵀ(m - p) ≈ ŷ + R̂ᵀ(ζ - ρ): no dependence on the rotation error
-        Hp = np.zeros_like(Hp)
-        Hp[:, :, :3] = -Hm
+    Hp, Hm = _jacobians(st, obs)
     cols = _landmark_cols(slots)
     # per-observation innovation covariance Sᵢ = Hᵢ Σ_(pose, j) Hᵢᵀ + V, for gating and NIS
     Spp = S_[:6, :6]
@@ -269,36 +312,22 @@ def _update(st: _JointState, slots, z, K_s, cTi, V, gate, t):
         return nis[ok], np.zeros(0), n_gate, n_geom
     a = np.flatnonzero(ok)
     k, m = len(a), 4 * len(a)
-    Hp_a = Hp[a].reshape(m, 6)
-    Hm_a = Hm[a]
-    cols_a = cols[a]
-    # Σ Hᵀ from the observed columns only: pose columns, then each landmark's 3 columns
-    PHt = S_[:, :6] @ Hp_a.T
-    PHt += np.einsum("nkj,kij->nki", S_[:, cols_a], Hm_a).reshape(-1, m)
-    # S = H Σ Hᵀ + I⊗V, using the rows of Σ Hᵀ at the observed columns
-    S = Hp_a @ PHt[:6]
-    S += np.einsum("kij,kjm->kim", Hm_a, PHt[cols_a]).reshape(m, m)
-    S.reshape(k, 4, k, 4)[np.arange(k), :, np.arange(k), :] += V
-    try:
-        L = cholesky(S, lower=True, check_finite=False)
-    except LinAlgError as err:
-        raise FilterHealthError(f"step {t}: the innovation covariance S = H Σ Hᵀ + V "
-                                f"({m}x{m}) is not positive definite") from err
+    touched = np.concatenate([np.arange(6), cols[a].ravel()])
+    Hp_a, Hm_a, r_a, z_a = Hp[a], Hm[a], r[a].reshape(m), z[a]
+    VV = np.kron(np.eye(k), V)
+    # Σ Hᵀ from the touched columns, Cholesky of S, symmetric downdate Σ - Bᵀ B
+    PHt = _sigma_Ht(S_[:, touched], Hp_a, Hm_a, k)
+    S = _stacked(Hp_a, Hm_a, PHt[touched], k) + VV
+    L = _cholesky(S, t, f"{k} observations")
     B = solve_triangular(L, PHt.T, lower=True, check_finite=False)  # (m, N)
-    y = solve_triangular(L, r[a].reshape(m), lower=True, check_finite=False)
+    y = solve_triangular(L, r_a, lower=True, check_finite=False)
     delta = B.T @ y
     if not np.isfinite(delta).all():
         raise FilterHealthError(f"step {t}: the state correction is not finite")
     st.Sigma -= B.T @ B
-    if st.invariant:  # X ← exp(δ^) X̂ on SE_{1+K}(3)
-        phi = delta[3:6]
-        st.mu = exp_se3(delta[:6]) @ st.mu
-        st.lm = st.lm @ exp_so3(phi).T + delta[6:].reshape(-1, 3) @ left_jacobian_so3(phi).T
-    else:
-        st.mu = st.mu @ exp_se3(delta[:6])
-        st.lm += delta[6:].reshape(-1, 3)
+    st.mu, st.lm = _retract(st.invariant, st.mu, st.lm, delta)
     post = observe(K_s, cTi, st.mu, st.lm[slots[a]]).z
-    reproj = np.linalg.norm(z[a] - post, axis=1)
+    reproj = np.linalg.norm(z_a - post, axis=1)
     return nis[a], reproj, n_gate, n_geom
 
 

@@ -1,0 +1,246 @@
+"""Trajectory files in the TUM and KITTI formats (DESIGN §4), the two that evo reads.
+
+- TUM: one pose per line, ``t x y z qx qy qz qw`` (quaternion scalar-last, world_T_body),
+  ``#`` starts a comment line; columns separated by white space.
+- KITTI: one pose per line, 12 numbers: the first three rows of world_T_body, row-major.
+  The format has no time stamps: the reader uses the line index (0, 1, 2, ...) or a
+  ``times`` array handed to it.
+
+Poses are (T, 4, 4) arrays of world_T_body, time stamps (T,) arrays in seconds.
+
+>>> import numpy as np, tempfile, os
+>>> path = os.path.join(tempfile.mkdtemp(), "a.tum")
+>>> write_trajectory(path, np.array([0.0, 0.1]), np.stack([np.eye(4)] * 2))
+>>> read_trajectory(path).poses.shape
+(2, 4, 4)
+"""
+
+from __future__ import annotations
+
+import os
+from typing import NamedTuple
+
+import numpy as np
+
+__all__ = [
+    "Trajectory",
+    "TrajectoryFileError",
+    "detect_format",
+    "read_tum",
+    "write_tum",
+    "read_kitti",
+    "write_kitti",
+    "read_trajectory",
+    "write_trajectory",
+]
+
+#: largest tolerated |RᵀR - I| entry (KITTI) or |‖q‖ - 1| (TUM): a sanity check against
+#: shifted columns or garbage, loose enough for files written with 6 significant digits.
+ROT_TOL = 1e-3
+
+_EXTENSIONS = {".tum": "tum", ".txt": "tum", ".kitti": "kitti"}
+
+
+class TrajectoryFileError(ValueError):
+    """A trajectory file is malformed. The message names the file, the line, what was
+    expected and what was found."""
+
+
+class Trajectory(NamedTuple):
+    """times: (T,) s; poses: (T, 4, 4) world_T_body."""
+
+    times: np.ndarray
+    poses: np.ndarray
+
+
+# ---------------------------------------------------------------- helpers
+def detect_format(path, fmt: str | None = None) -> str:
+    """'tum' or 'kitti': ``fmt`` if given, else from the extension (.tum/.txt -> TUM,
+    .kitti -> KITTI)."""
+    if fmt is not None:
+        f = str(fmt).lower()
+        if f not in ("tum", "kitti"):
+            raise TrajectoryFileError(f"{path}: expected format 'tum' or 'kitti', got {fmt!r}")
+        return f
+    ext = os.path.splitext(str(path))[1].lower()
+    if ext not in _EXTENSIONS:
+        raise TrajectoryFileError(
+            f"{path}: cannot tell the trajectory format from the extension {ext!r} "
+            "(expected .tum, .txt or .kitti); pass fmt='tum' or fmt='kitti'"
+        )
+    return _EXTENSIONS[ext]
+
+
+def _read_rows(path, n_cols: int, what: str) -> tuple[np.ndarray, list[int]]:
+    """Parse a white-space separated numeric file: (n, n_cols) floats and the 1-based
+    line number of each row. Blank lines and lines starting with '#' are skipped."""
+    rows, line_numbers = [], []
+    with open(path, encoding="utf-8-sig") as f:  # utf-8-sig drops a byte-order mark
+        for number, line in enumerate(f, start=1):
+            s = line.strip()
+            if not s or s.startswith("#"):
+                continue
+            fields = s.split()
+            if len(fields) != n_cols:
+                raise TrajectoryFileError(
+                    f"{path}, line {number}: expected {n_cols} numbers ({what}), "
+                    f"found {len(fields)}: {s[:80]!r}"
+                )
+            try:
+                values = [float(x) for x in fields]
+            except ValueError:
+                bad = next(x for x in fields if not _is_float(x))
+                raise TrajectoryFileError(
+                    f"{path}, line {number}: expected a number, found {bad!r}"
+                ) from None
+            if not all(np.isfinite(values)):
+                bad = next(x for x in fields if not np.isfinite(float(x)))
+                raise TrajectoryFileError(
+                    f"{path}, line {number}: expected finite numbers, found {bad!r}"
+                )
+            rows.append(values)
+            line_numbers.append(number)
+    if not rows:
+        raise TrajectoryFileError(f"{path}: expected at least one pose ({what}), found none")
+    return np.array(rows, dtype=float), line_numbers
+
+
+def _is_float(x: str) -> bool:
+    try:
+        float(x)
+    except ValueError:
+        return False
+    return True
+
+
+def _check_poses(poses, where: str) -> np.ndarray:
+    poses = np.asarray(poses, dtype=float)
+    if poses.ndim != 3 or poses.shape[1:] != (4, 4):
+        raise TrajectoryFileError(f"{where}: expected poses of shape (T, 4, 4), got {poses.shape}")
+    if not np.all(np.isfinite(poses)):
+        raise TrajectoryFileError(f"{where}: expected finite poses, found NaN or inf")
+    if not np.allclose(poses[:, 3], [0.0, 0.0, 0.0, 1.0]):
+        raise TrajectoryFileError(f"{where}: expected the last row of every pose to be [0 0 0 1]")
+    return poses
+
+
+def _check_times(times, n: int, where: str) -> np.ndarray:
+    times = np.asarray(times, dtype=float)
+    if times.shape != (n,):
+        raise TrajectoryFileError(f"{where}: expected {n} time stamps, got shape {times.shape}")
+    if not np.all(np.isfinite(times)):
+        raise TrajectoryFileError(f"{where}: expected finite time stamps")
+    return times
+
+
+def _fmt(precision: int) -> str:
+    return f"%.{int(precision)}g"
+
+
+# ---------------------------------------------------------------- TUM
+def read_tum(path, rot_tol: float = ROT_TOL) -> Trajectory:
+    """Read a TUM file ``t x y z qx qy qz qw`` -> Trajectory((T,), (T, 4, 4)).
+
+    Time stamps must increase strictly; quaternions must have unit norm within
+    ``rot_tol`` (they are normalized, as evo does)."""
+    from scipy.spatial.transform import Rotation
+
+    mat, lines = _read_rows(path, 8, "t x y z qx qy qz qw")
+    q = mat[:, 4:]
+    norm = np.linalg.norm(q, axis=1)
+    bad = np.flatnonzero(np.abs(norm - 1.0) > rot_tol)
+    if bad.size:
+        i = bad[0]
+        raise TrajectoryFileError(
+            f"{path}, line {lines[i]}: expected a unit quaternion qx qy qz qw, "
+            f"found norm {norm[i]:.6g}"
+        )
+    times = mat[:, 0]
+    back = np.flatnonzero(np.diff(times) <= 0)
+    if back.size:
+        i = back[0] + 1
+        raise TrajectoryFileError(
+            f"{path}, line {lines[i]}: expected time stamps that increase, "
+            f"found {times[i]!r} after {times[i - 1]!r}"
+        )
+    poses = np.zeros((len(mat), 4, 4))
+    poses[:, :3, :3] = Rotation.from_quat(q).as_matrix()  # scalar-last
+    poses[:, :3, 3] = mat[:, 1:4]
+    poses[:, 3, 3] = 1.0
+    return Trajectory(times, poses)
+
+
+def write_tum(path, times, poses, precision: int = 17) -> None:
+    """Write (T,) time stamps and (T, 4, 4) world_T_body poses as a TUM file.
+    ``precision`` significant digits (17: an exact round trip of every float)."""
+    from scipy.spatial.transform import Rotation
+
+    poses = _check_poses(poses, str(path))
+    times = _check_times(times, len(poses), str(path))
+    _check_rotations(poses, str(path), ROT_TOL)
+    q = Rotation.from_matrix(poses[:, :3, :3]).as_quat()  # [qx, qy, qz, qw]
+    mat = np.column_stack([times, poses[:, :3, 3], q])
+    np.savetxt(path, mat, fmt=_fmt(precision), delimiter=" ")
+
+
+# ---------------------------------------------------------------- KITTI
+def _check_rotations(poses: np.ndarray, where: str, rot_tol: float, lines=None) -> None:
+    R = poses[:, :3, :3]
+    dev = np.abs(np.swapaxes(R, 1, 2) @ R - np.eye(3)).max(axis=(1, 2))
+    det = np.linalg.det(R)
+    bad = np.flatnonzero((dev > rot_tol) | (det <= 0))
+    if bad.size:
+        i = bad[0]
+        at = f", line {lines[i]}" if lines is not None else f", pose {i}"
+        raise TrajectoryFileError(
+            f"{where}{at}: expected a rotation matrix (RᵀR = I, det R = +1), "
+            f"found max|RᵀR - I| = {dev[i]:.3g}, det R = {det[i]:.6g}"
+        )
+
+
+def read_kitti(path, times=None, rot_tol: float = ROT_TOL) -> Trajectory:
+    """Read a KITTI pose file (12 numbers a line, row-major 3x4 world_T_body).
+
+    times: optional (T,) time stamps; by default the line index 0, 1, 2, ...
+    Rotations must be orthonormal within ``rot_tol`` (kept as read, as evo does)."""
+    mat, lines = _read_rows(path, 12, "the 3x4 pose, row-major")
+    poses = np.zeros((len(mat), 4, 4))
+    poses[:, :3, :] = mat.reshape(-1, 3, 4)
+    poses[:, 3, 3] = 1.0
+    _check_rotations(poses, str(path), rot_tol, lines)
+    if times is None:
+        times = np.arange(len(poses), dtype=float)
+    times = _check_times(times, len(poses), str(path))
+    return Trajectory(times, poses)
+
+
+def write_kitti(path, poses, precision: int = 17) -> None:
+    """Write (T, 4, 4) world_T_body poses as a KITTI file (the time stamps are lost)."""
+    poses = _check_poses(poses, str(path))
+    np.savetxt(path, poses[:, :3, :].reshape(-1, 12), fmt=_fmt(precision), delimiter=" ")
+
+
+# ---------------------------------------------------------------- either
+def read_trajectory(path, fmt: str | None = None, times=None) -> Trajectory:
+    """Read a TUM or KITTI file (format from the extension unless ``fmt`` is given).
+    ``times`` is used for KITTI only."""
+    f = detect_format(path, fmt)
+    if not os.path.isfile(path):
+        raise FileNotFoundError(f"{path}: no such trajectory file")
+    if f == "tum":
+        if times is not None:
+            raise TrajectoryFileError(f"{path}: a TUM file has its own time stamps; "
+                                      "times= is for KITTI files only")
+        return read_tum(path)
+    return read_kitti(path, times=times)
+
+
+def write_trajectory(path, times, poses, fmt: str | None = None, precision: int = 17) -> None:
+    """Write a TUM or KITTI file (format from the extension unless ``fmt`` is given);
+    KITTI drops ``times`` (pass None)."""
+    if detect_format(path, fmt) == "tum":
+        if times is None:
+            raise TrajectoryFileError(f"{path}: a TUM file needs time stamps, got times=None")
+        write_tum(path, times, poses, precision)
+    else:
+        write_kitti(path, poses, precision)
