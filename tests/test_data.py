@@ -190,7 +190,10 @@ def test_bad_extrinsic_argument(good_file):
 # ---------------------------------------------------------------- extrinsic check
 @pytest.fixture(scope="module")
 def sims_300():
-    return simulate(n_steps=300, seed=2), simulate(n_steps=300, seed=2, flip_extrinsic=True)
+    # a sensor as good as the real 03's (σ_ω = 0.01 rad/s): the check compares frame-to-frame
+    # motions, so its margin shrinks as the gyro noise grows (the lesson sets use 0.05)
+    kw = dict(n_steps=300, seed=2, sigma_v=0.1, sigma_w=0.01)
+    return simulate(**kw), simulate(**kw, flip_extrinsic=True)
 
 
 def test_check_picks_raw_on_consistent_data(sims_300):

@@ -24,7 +24,7 @@ def test_short_lesson_regenerates_bit_for_bit(tmp_path, monkeypatch, capsys):
 
 def test_lessons_are_documented_commands():
     short, long = LESSONS["short"], LESSONS["long"]
-    assert short.command == "vislam simulate --scenario urban --seed 3 --steps 1000 " \
+    assert short.command == "vislam simulate --scenario urban --seed 1 --steps 1000 " \
         "--out data/short.npz"
     assert long.n_steps == 3000 and long.seed != short.seed
     for lesson in LESSONS.values():

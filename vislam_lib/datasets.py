@@ -3,7 +3,7 @@
 =========  ==========================================================================  ======
 name       command that makes it (bit for bit)                                         like
 =========  ==========================================================================  ======
-``short``  ``vislam simulate --scenario urban --seed 3 --steps 1000 --out data/short.npz``  03
+``short``  ``vislam simulate --scenario urban --seed 1 --steps 1000 --out data/short.npz``  03
 ``long``   ``vislam simulate --scenario urban --seed 10 --steps 3000 --out data/long.npz``  10
 =========  ==========================================================================  ======
 
@@ -48,11 +48,11 @@ class Lesson:
 
 
 LESSONS = {
-    "short": Lesson("short", "urban", 3, 1000,
-                    "bebb0c0ed0aa0b57074b7c4fa61dbd7f994b63e0dba945aa38ea561f3fe51cb9",
+    "short": Lesson("short", "urban", 1, 1000,
+                    "7b3e37b15fcaa10fedc7e0e0b2881ea44ead9faf544a296b2884107683866af7",
                     "about 1000 steps and several thousand landmarks, like the course's 03"),
     "long": Lesson("long", "urban", 10, 3000,
-                   "a902b851c1e09c7ab8127b010b5ff3ae329faf0e13d76bf1de148205e62ceacd",
+                   "67df6816f64b6967e5eb091a8f7f1b8df55e1b3b9393d0c394e2909a292088f7",
                    "about 3000 steps and more than 10000 landmarks, like the course's 10"),
 }
 

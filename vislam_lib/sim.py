@@ -7,7 +7,7 @@ The model, exactly as the filters assume it (DESIGN §1):
 - measured twist: ``v_meas = v + n_v``, ``ω_meas = ω + n_ω``, ``n_v ~ N(0, σ_v² I₃)``,
   ``n_ω ~ N(0, σ_ω² I₃)`` independently at each step, so the pose noise of one prediction is
   ``W ≈ τ² diag(σ_v² I₃, σ_ω² I₃)`` (with the defaults and τ = 0.1 s:
-  ``diag(1e-4 I₃, 1e-6 I₃)``; see ``data/README.md`` for the dead-reckoning drift this gives);
+  ``diag(9e-4 I₃, 2.5e-5 I₃)``; see ``data/README.md`` for the dead-reckoning drift this gives);
 - stereo: ``z = K_s π(oTi T_t⁻¹ m̲) + n_z``, ``n_z ~ N(0, σ_px² I₄)`` on all four pixels, so
   ``V = σ_px² I₄`` is exact; a fraction ``outlier_rate`` of observations is replaced by the
   (noisy) pixels of another landmark seen at the same step (a wrong association);
@@ -58,8 +58,8 @@ IMAGE_SIZE = (1408, 376)  # width, height (px), KITTI-360 rectified
 DEPTH_RANGE = (1.5, 60.0)  # m, visible depths
 
 DEFAULT_SIGMA_PX = 1.0  # px, each of uL, vL, uR, vR
-DEFAULT_SIGMA_V = 0.1  # m/s, each component of v, each step
-DEFAULT_SIGMA_W = 0.01  # rad/s, each component of ω, each step
+DEFAULT_SIGMA_V = 0.3  # m/s, each component of v, each step
+DEFAULT_SIGMA_W = 0.05  # rad/s, each component of ω, each step
 
 SCENARIOS = ("urban", "straight")
 

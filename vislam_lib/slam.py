@@ -49,6 +49,9 @@ class SlamConfig:
     max_age: steps without an observation after which a landmark is marginalized;
         None keeps every landmark (the teaching form, cost grows with the map).
     limits: which stereo observations may initialize a landmark.
+    health_every: every this many steps, also check the whole Σ: symmetric and positive
+        semi-definite (smallest eigenvalue >= -1e-9 of the largest); costs O(N³), so off
+        by default. The cheap checks (finite state, non-negative variances) run every step.
     invariant: use the right-invariant EKF (Barrau & Bonnabel) instead of the standard
         one: the error ``X = exp(ξ^) X̂`` lives on SE_{1+K}(3) (pose and landmarks in
         one group), its propagation Jacobian is the identity and its observation
@@ -68,6 +71,7 @@ class SlamConfig:
     limits: TriangulationLimits = field(default_factory=TriangulationLimits)
     blas_threads: int | None = 1
     invariant: bool = False
+    health_every: int | None = None
 
 
 @dataclass
@@ -185,7 +189,7 @@ def _run_slam(ds, config: SlamConfig, progress, T0) -> SlamResult:
         if config.max_age is not None:
             counts["marginalized"] += _marginalize(st, t - st.last_seen > config.max_age,
                                                    out_lm, out_cov)
-        _check_health(st, t)
+        _check_health(st, t, full=bool(config.health_every) and t % config.health_every == 0)
         poses[t] = st.mu
         pose_covs[t] = _pose_cov_right(st)
         sizes[t] = st.n
@@ -386,14 +390,23 @@ def _marginalize(st: _JointState, drop, out_lm, out_cov) -> int:
     return len(d)
 
 
-def _check_health(st: _JointState, t: int) -> None:
-    """Cheap checks every step: finite pose, finite non-negative diagonal of Σ."""
+def _check_health(st: _JointState, t: int, full: bool = False) -> None:
+    """Every step: finite pose and a finite, non-negative diagonal of Σ. With ``full``:
+    Σ symmetric and positive semi-definite."""
     d = np.diagonal(st.Sigma)
-    if not (np.isfinite(st.mu).all() and np.isfinite(d).all()):
+    if not (np.isfinite(st.mu).all() and np.isfinite(d).all() and np.isfinite(st.lm).all()):
         raise FilterHealthError(f"step {t}: the state holds non-finite values")
     if (d < 0).any():
         i = int(np.argmin(d))
         raise FilterHealthError(f"step {t}: Σ has a negative variance {d[i]:.3g} at index {i}")
+    if full:
+        asym = np.abs(st.Sigma - st.Sigma.T).max()
+        if asym > 1e-9 * max(d.max(), 1e-300):
+            raise FilterHealthError(f"step {t}: Σ is not symmetric (max |Σ - Σᵀ| = {asym:.3g})")
+        w = np.linalg.eigvalsh(st.Sigma)
+        if w[0] < -1e-9 * w[-1]:
+            raise FilterHealthError(f"step {t}: Σ is not positive semi-definite "
+                                    f"(smallest eigenvalue {w[0]:.3g}, largest {w[-1]:.3g})")
 
 
 # ------------------------------------------------------------------ the dense textbook filter
