@@ -82,7 +82,10 @@ class SlamResult:
     landmarks: (M, 3) final means (NaN if never initialized), landmark_covs: (M, 3, 3)
     marginals; initialized: (M,) bool; nis: NIS of every accepted residual;
     reprojection: post-update pixel error norm of every accepted observation;
-    state_size: (T,) dimension N of the joint state after each step; stats: counts, timing."""
+    state_size: (T,) dimension N of the joint state after each step;
+    update_time: (T,) seconds spent in the joint update of each step (0 without one);
+    update_rows: (T,) rows m = 4k of that update's H (k accepted observations);
+    stats: counts and timing."""
 
     poses: np.ndarray
     pose_covs: np.ndarray
@@ -93,6 +96,8 @@ class SlamResult:
     reprojection: np.ndarray
     state_size: np.ndarray
     stats: dict
+    update_time: np.ndarray | None = None
+    update_rows: np.ndarray | None = None
 
 
 def default_noise(ds) -> tuple[float, float]:
@@ -155,6 +160,7 @@ def _run_slam(ds, config: SlamConfig, progress, T0) -> SlamResult:
     poses = np.empty((T, 4, 4))
     pose_covs = np.empty((T, 6, 6))
     sizes = np.empty(T, dtype=np.intp)
+    upd_time, upd_rows = np.zeros(T), np.zeros(T, dtype=np.intp)
     nis_all, reproj_all = [], []
     counts = dict(observations=0, accepted=0, rejected_gate=0, rejected_geometry=0,
                   initialized=0, marginalized=0, reinitialized=0)
@@ -173,7 +179,9 @@ def _run_slam(ds, config: SlamConfig, progress, T0) -> SlamResult:
                 t0 = time.perf_counter()
                 nis, rep, n_gate, n_geom = _update(st, slots[known], z[known], K_s, cTi, V,
                                                    config.gate, t)
-                t_update += time.perf_counter() - t0
+                upd_time[t] = time.perf_counter() - t0
+                upd_rows[t] = 4 * len(nis)
+                t_update += upd_time[t]
                 st.last_seen[slots[known]] = t
                 nis_all.append(nis)
                 reproj_all.append(rep)
@@ -201,7 +209,7 @@ def _run_slam(ds, config: SlamConfig, progress, T0) -> SlamResult:
         initialized=np.isfinite(out_lm[:, 0]),
         nis=np.concatenate(nis_all) if nis_all else np.zeros(0),
         reprojection=np.concatenate(reproj_all) if reproj_all else np.zeros(0),
-        state_size=sizes, stats=counts,
+        state_size=sizes, stats=counts, update_time=upd_time, update_rows=upd_rows,
     )
 
 
