@@ -31,6 +31,65 @@ def _cmd_execute(args) -> int:
 _BUILDERS = [_add_execute]
 
 
+def _add_run(sub) -> None:
+    p = sub.add_parser(
+        "run", help="run SLAM (or mapping, or dead reckoning) on a data file: the main job",
+        description="Run the joint EKF (default), landmark mapping or dead reckoning on a course "
+        ".npz file, or on the short lesson dataset when no file is given. Writes "
+        "summary.json, trajectory.tum, trajectory.kitti, map.npz and a PNG figure into --out.")
+    p.add_argument("data", nargs="?", default=None,
+                   help="a course .npz file (default: the short lesson dataset, made on first use)")
+    p.add_argument("--mode", choices=["slam", "mapping", "dead-reckoning"], default="slam")
+    p.add_argument("--out", default="out", help="output folder (default: out)")
+    p.add_argument("--poses", choices=["dead-reckoning", "ground-truth"], default="dead-reckoning",
+                   help="poses for --mode mapping (ground-truth needs a file with ground truth)")
+    p.add_argument("--extrinsic", choices=["auto", "raw", "flip"], default="auto",
+                   help="imu_T_cam as stored, flipped, or whichever is consistent (default)")
+    p.add_argument("--sigma-px", type=float, default=None,
+                   help="pixel noise std (default: the file's simulator value, else 2 px on real "
+                   "data)")
+    p.add_argument("--sigma-v", type=float, default=None, help="velocity noise std, m/s")
+    p.add_argument("--sigma-w", type=float, default=None, help="angular rate noise std, rad/s")
+    p.add_argument("--max-age", type=int, default=5,
+                   help="steps without a sighting before a landmark is marginalized (default 5)")
+    p.add_argument("--keep-all", action="store_true", help="never marginalize (teaching form)")
+    p.add_argument("--invariant", action="store_true", help="the right-invariant EKF")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_run)
+
+
+def _cmd_run(args) -> int:
+    from .data import load
+    from .datasets import load_lesson
+    from .runner import run
+    from .slam import SlamConfig
+
+    ds = load_lesson("short") if args.data is None else load(args.data, extrinsic=args.extrinsic)
+    sigma_px = args.sigma_px
+    if sigma_px is None:
+        sigma_px = float(ds.meta.get("sigma_px", 2.0))
+    config = SlamConfig(sigma_px=sigma_px, sigma_v=args.sigma_v, sigma_w=args.sigma_w,
+                        max_age=None if args.keep_all else args.max_age,
+                        invariant=args.invariant)
+    progress = None
+    if not args.no_progress and args.mode == "slam":
+        from functools import partial
+
+        from tqdm import tqdm
+
+        progress = partial(tqdm, desc=f"{args.mode} {ds.name}", unit="step", mininterval=0.5)
+    summary = run(ds, args.mode, args.out, config=config, poses=args.poses, progress=progress)
+    keys = ["mode", "steps", "landmarks", "runtime_s", "realtime_factor", "ate_m",
+            "ate_dead_reckoning_m", "rpe_m", "map_rmse_m", "mean_nees", "mean_nis",
+            "gate_accept_share", "altitude_range_m", "median_reprojection_px"]
+    print(", ".join(f"{k} {summary[k]}" for k in keys if k in summary))
+    print(f"wrote {args.out}/summary.json, trajectory.tum, trajectory.kitti and the figure")
+    return 0
+
+
+_BUILDERS.append(_add_run)
+
+
 def _add_evaluate(sub) -> None:
     p = sub.add_parser(
         "evaluate", help="ATE, RPE and KITTI segment errors of a trajectory file against another",

@@ -28,7 +28,7 @@ from threadpoolctl import threadpool_limits
 
 from .camera import TriangulationLimits, landmark_from_stereo, observe
 from .errors import FilterHealthError, InputError
-from .lie import adjoint, exp_se3, exp_so3, hat, inv_se3, left_jacobian_so3
+from .lie import adjoint, exp_se3, exp_so3, hat, inv_se3, left_jacobian_se3, left_jacobian_so3
 from .mapping import GATE_CHI2_4
 from .predict import check_motion, motion_noise
 
@@ -52,6 +52,9 @@ class SlamConfig:
     health_every: every this many steps, also check the whole Σ: symmetric and positive
         semi-definite (smallest eigenvalue >= -1e-9 of the largest); costs O(N³), so off
         by default. The cheap checks (finite state, non-negative variances) run every step.
+    gyro_bias: estimate a constant-plus-random-walk gyro bias b (rad/s) in the state
+        (rows 6:9), ``ω = ω_meas - b`` (lesson 06: what the real 03 needs). Its prior std
+        is ``bias_prior_std`` (rad/s) and its random walk ``bias_walk`` (rad/s/√s).
     invariant: use the right-invariant EKF (Barrau & Bonnabel) instead of the standard
         one: the error ``X = exp(ξ^) X̂`` lives on SE_{1+K}(3) (pose and landmarks in
         one group), its propagation Jacobian is the identity and its observation
@@ -72,6 +75,9 @@ class SlamConfig:
     blas_threads: int | None = 1
     invariant: bool = False
     health_every: int | None = None
+    gyro_bias: bool = False
+    bias_prior_std: float = 0.02
+    bias_walk: float = 1e-4
 
 
 @dataclass
@@ -85,6 +91,7 @@ class SlamResult:
     state_size: (T,) dimension N of the joint state after each step;
     update_time: (T,) seconds spent in the joint update of each step (0 without one);
     update_rows: (T,) rows m = 4k of that update's H (k accepted observations);
+    gyro_bias, gyro_bias_std: (T, 3) the estimated gyro bias and its std (with gyro_bias);
     stats: counts and timing."""
 
     poses: np.ndarray
@@ -98,6 +105,8 @@ class SlamResult:
     stats: dict
     update_time: np.ndarray | None = None
     update_rows: np.ndarray | None = None
+    gyro_bias: np.ndarray | None = None
+    gyro_bias_std: np.ndarray | None = None
 
 
 def default_noise(ds) -> tuple[float, float]:
@@ -121,10 +130,13 @@ def _step_noises(ds, config: SlamConfig, tau):
 class _JointState:
     """Pose, active landmarks and their covariance in one compact (N, N) array."""
 
-    def __init__(self, pose0, prior_std, n_landmarks, invariant=False):
+    def __init__(self, pose0, prior_std, n_landmarks, invariant=False, bias_std=None):
         self.invariant = invariant
         self.mu = np.array(pose0, dtype=float)
-        self.Sigma = np.eye(6) * prior_std**2
+        self.off = 6 if bias_std is None else 9  # first landmark row
+        self.bias = np.zeros(3)
+        self.Sigma = np.diag(np.r_[np.full(6, prior_std**2),
+                                   np.full(self.off - 6, (bias_std or 0.0) ** 2)])
         self.lm = np.zeros((0, 3))  # means of the active landmarks, slot order
         self.ids = np.zeros(0, dtype=np.intp)  # landmark id of each slot
         self.last_seen = np.zeros(0, dtype=np.intp)
@@ -152,7 +164,11 @@ def _run_slam(ds, config: SlamConfig, progress, T0) -> SlamResult:
     K_s, cTi, iTc = ds.K_s, ds.cam_T_imu, ds.imu_T_cam
     if T0 is None:
         T0 = ds.gt_poses[0] if ds.gt_poses is not None else np.eye(4)
-    st = _JointState(T0, config.prior_std, ds.n_landmarks, config.invariant)
+    if config.gyro_bias and config.invariant:
+        raise InputError("SlamConfig: gyro_bias is implemented for the standard EKF only")
+    st = _JointState(T0, config.prior_std, ds.n_landmarks, config.invariant,
+                     config.bias_prior_std if config.gyro_bias else None)
+    Qb = config.bias_walk**2 * tau if config.gyro_bias else None
     T = ds.n_steps
     M = ds.n_landmarks
     out_lm = np.full((M, 3), np.nan)
@@ -161,6 +177,7 @@ def _run_slam(ds, config: SlamConfig, progress, T0) -> SlamResult:
     pose_covs = np.empty((T, 6, 6))
     sizes = np.empty(T, dtype=np.intp)
     upd_time, upd_rows = np.zeros(T), np.zeros(T, dtype=np.intp)
+    biases, bias_std = np.zeros((T, 3)), np.zeros((T, 3))
     nis_all, reproj_all = [], []
     counts = dict(observations=0, accepted=0, rejected_gate=0, rejected_geometry=0,
                   initialized=0, marginalized=0, reinitialized=0)
@@ -169,7 +186,8 @@ def _run_slam(ds, config: SlamConfig, progress, T0) -> SlamResult:
     start = time.perf_counter()
     for t in steps:
         if t > 0:
-            _predict(st, twists[t - 1], tau[t - 1], Ws[t - 1])
+            _predict(st, twists[t - 1], tau[t - 1], Ws[t - 1],
+                     None if Qb is None else Qb[t - 1])
         ids, z = ds.observations_at(t)
         counts["observations"] += len(ids)
         if len(ids):
@@ -200,6 +218,8 @@ def _run_slam(ds, config: SlamConfig, progress, T0) -> SlamResult:
         _check_health(st, t, full=bool(config.health_every) and t % config.health_every == 0)
         poses[t] = st.mu
         pose_covs[t] = _pose_cov_right(st)
+        if st.off == 9:
+            biases[t], bias_std[t] = st.bias, np.sqrt(np.diagonal(st.Sigma)[6:9])
         sizes[t] = st.n
     runtime = time.perf_counter() - start
     _marginalize(st, np.ones(len(st.ids), dtype=bool), out_lm, out_cov)
@@ -210,12 +230,15 @@ def _run_slam(ds, config: SlamConfig, progress, T0) -> SlamResult:
         nis=np.concatenate(nis_all) if nis_all else np.zeros(0),
         reprojection=np.concatenate(reproj_all) if reproj_all else np.zeros(0),
         state_size=sizes, stats=counts, update_time=upd_time, update_rows=upd_rows,
+        gyro_bias=biases if st.off == 9 else None, gyro_bias_std=bias_std if st.off == 9 else None,
     )
 
 
 # ------------------------------------------------------------------ the pieces of a step
-def _predict(st: _JointState, u, tau, W):
+def _predict(st: _JointState, u, tau, W, Qb=None):
     """Standard EKF: only the pose rows and columns, Σ_pp ← F Σ_pp Fᵀ + W, Σ_pm ← F Σ_pm.
+    With a gyro bias b (rows 6:9), ``ω = ω_meas - b`` and the pose error also picks up
+    ``F_pb δb`` with ``F_pb = -τ J_r(τ u)[:, ω]``; b follows a random walk (Qb per step).
     Invariant EKF: F = I, and the body-frame noise enters through
     ``G = [Ad(μ⁺); m̂_j^ R⁺ [0 I]]``: Σ ← Σ + G W Gᵀ."""
     S = st.Sigma
@@ -226,11 +249,17 @@ def _predict(st: _JointState, u, tau, W):
         G[6:, 3:] = (hat(st.lm) @ st.mu[:3, :3]).reshape(-1, 3)
         S += (G @ W) @ G.T
         return
+    if st.off == 9:
+        u = u - np.r_[0.0, 0.0, 0.0, st.bias]
     F = adjoint(exp_se3(-tau * u))
-    Spm = F @ S[:6, 6:]
-    S[:6, :6] = F @ S[:6, :6] @ F.T + W
-    S[:6, 6:] = Spm
-    S[6:, :6] = Spm.T
+    if st.off == 9:  # A = [F, F_pb]: rows 0:6 of the state transition
+        F = np.hstack([F, -tau * left_jacobian_se3(-tau * u)[:, 3:]])
+    k = F.shape[1]
+    S[:6, :] = F @ S[:k, :]
+    S[:, :6] = S[:, :k] @ F.T
+    S[:6, :6] += W
+    if st.off == 9:
+        S[6:9, 6:9] += Qb * np.eye(3)
     st.mu = st.mu @ exp_se3(tau * u)
 
 
@@ -242,8 +271,8 @@ def _pose_cov_right(st: _JointState) -> np.ndarray:
     return A @ st.Sigma[:6, :6] @ A.T
 
 
-def _landmark_cols(slots):
-    return 6 + 3 * slots[:, None] + np.arange(3)  # (k, 3)
+def _landmark_cols(slots, off: int = 6):
+    return off + 3 * slots[:, None] + np.arange(3)  # (k, 3)
 
 
 def _jacobians(st: _JointState, obs):
@@ -300,7 +329,7 @@ def _update(st: _JointState, slots, z, K_s, cTi, V, gate, t):
     front = obs.q[:, 2] > 0
     r = z - obs.z
     Hp, Hm = _jacobians(st, obs)
-    cols = _landmark_cols(slots)
+    cols = _landmark_cols(slots, st.off)
     # per-observation innovation covariance Sᵢ = Hᵢ Σ_(pose, j) Hᵢᵀ + V, for gating and NIS
     Spp = S_[:6, :6]
     Spm = np.moveaxis(S_[:6][:, cols], 0, 1)  # (k, 6, 3)
@@ -337,7 +366,9 @@ def _update(st: _JointState, slots, z, K_s, cTi, V, gate, t):
     if not np.isfinite(delta).all():
         raise FilterHealthError(f"step {t}: the state correction is not finite")
     st.Sigma -= B.T @ B
-    st.mu, st.lm = _retract(st.invariant, st.mu, st.lm, delta)
+    if st.off == 9:
+        st.bias += delta[6:9]
+    st.mu, st.lm = _retract(st.invariant, st.mu, st.lm, np.r_[delta[:6], delta[st.off:]])
     post = observe(K_s, cTi, st.mu, st.lm[slots[a]]).z
     reproj = np.linalg.norm(z_a - post, axis=1)
     return nis[a], reproj, n_gate, n_geom
@@ -381,7 +412,7 @@ def _marginalize(st: _JointState, drop, out_lm, out_cov) -> int:
     if not drop.any():
         return 0
     d = np.flatnonzero(drop)
-    cols = _landmark_cols(d)
+    cols = _landmark_cols(d, st.off)
     out_lm[st.ids[d]] = st.lm[d]
     Szz = st.Sigma[cols[:, :, None], cols[:, None, :]]
     if st.invariant:  # δm = ζ - m̂^ φ
@@ -390,7 +421,7 @@ def _marginalize(st: _JointState, drop, out_lm, out_cov) -> int:
         Szz = Szz - Mh @ Sfz - np.swapaxes(Mh @ Sfz, 1, 2) - Mh @ st.Sigma[3:6, 3:6] @ Mh
     out_cov[st.ids[d]] = Szz
     keep = np.flatnonzero(~drop)
-    idx = np.concatenate([np.arange(6), _landmark_cols(keep).ravel()])
+    idx = np.concatenate([np.arange(st.off), _landmark_cols(keep, st.off).ravel()])
     st.Sigma = st.Sigma[np.ix_(idx, idx)]
     st.slot_of[st.ids[d]] = -1
     st.lm, st.ids, st.last_seen = st.lm[keep], st.ids[keep], st.last_seen[keep]
