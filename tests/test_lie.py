@@ -228,3 +228,11 @@ def test_no_matrix_exponential_in_library_path():
     import inspect
 
     assert "expm" not in inspect.getsource(lie).replace("`scipy.linalg.expm`", "")
+
+
+def test_single_twist_fast_path_equals_batch(rng):
+    xi = np.concatenate([rng.normal(size=(50, 6)), [[1, 2, 3, 0, 0, 0], [1, 0, 0, 1e-9, 0, 0],
+                                                    [0, 1, 0, np.pi, 0, 0]]])
+    batch = exp_se3(xi)
+    for x, T in zip(xi, batch, strict=True):
+        assert np.allclose(exp_se3(x), T, atol=1e-15, rtol=0)

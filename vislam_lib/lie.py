@@ -17,6 +17,8 @@ array([[ 0.   , -1.   ,  0.   ,  0.637],
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 __all__ = [
@@ -116,6 +118,15 @@ def odot(p) -> np.ndarray:
 # ---------------------------------------------------------------- SO(3)
 def _coefficients(theta: np.ndarray):
     """A = sinθ/θ, B = (1-cosθ)/θ², C = (θ-sinθ)/θ³, accurate for every θ >= 0."""
+    if np.ndim(theta) == 0:  # one angle: plain floats are ~20x faster than the array path
+        t = float(theta)
+        t2 = t * t
+        if t < _SMALL:
+            return (1 - t2 / 6 + t2 * t2 / 120 - t2**3 / 5040,
+                    0.5 - t2 / 24 + t2 * t2 / 720 - t2**3 / 40320,
+                    1 / 6 - t2 / 120 + t2 * t2 / 5040 - t2**3 / 362880)
+        h = math.sin(t / 2) / t
+        return math.sin(t) / t, 2 * h * h, (t - math.sin(t)) / t**3
     t2 = theta * theta
     small = theta < _SMALL
     ts = np.where(small, 1.0, theta)  # safe divisor
@@ -133,7 +144,7 @@ def exp_so3(w) -> np.ndarray:
     theta = np.linalg.norm(w, axis=-1)
     A, B, _ = _coefficients(theta)
     W = _skew(w)
-    return np.eye(3) + A[..., None, None] * W + B[..., None, None] * (W @ W)
+    return np.eye(3) + np.expand_dims(A, (-1, -2)) * W + np.expand_dims(B, (-1, -2)) * (W @ W)
 
 
 def log_so3(R) -> np.ndarray:
@@ -147,7 +158,7 @@ def log_so3(R) -> np.ndarray:
     c = np.clip(0.5 * (np.trace(R, axis1=-2, axis2=-1) - 1.0), -1.0, 1.0)
     theta = np.arctan2(s, c)
     A, _, _ = _coefficients(theta)
-    w = s_vec / A[..., None]
+    w = s_vec / np.expand_dims(A, -1)
     near_pi = c < -0.9
     if np.any(near_pi):
         Rp, thp, sp = R[near_pi], theta[near_pi], s_vec[near_pi]
@@ -170,7 +181,7 @@ def left_jacobian_so3(w) -> np.ndarray:
     theta = np.linalg.norm(w, axis=-1)
     _, B, C = _coefficients(theta)
     W = _skew(w)
-    return np.eye(3) + B[..., None, None] * W + C[..., None, None] * (W @ W)
+    return np.eye(3) + np.expand_dims(B, (-1, -2)) * W + np.expand_dims(C, (-1, -2)) * (W @ W)
 
 
 def inv_left_jacobian_so3(w) -> np.ndarray:
@@ -202,6 +213,15 @@ def make_pose(R, p) -> np.ndarray:
 def exp_se3(xi) -> np.ndarray:
     """(..., 6) twist ``[ρ; φ]`` -> (..., 4, 4) pose ``[[exp(φ^), J_l(φ) ρ], [0, 1]]``."""
     xi = _check(xi, (6,), "exp_se3")
+    if xi.ndim == 1:  # one twist (the filters' hot path): no batch machinery
+        w = xi[3:]
+        A, B, C = _coefficients(math.sqrt(w @ w))
+        W = np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
+        W2 = W @ W
+        T = np.eye(4)
+        T[:3, :3] += A * W + B * W2
+        T[:3, 3] = xi[:3] + (B * W + C * W2) @ xi[:3]
+        return T
     phi = xi[..., 3:]
     R = exp_so3(phi)
     p = np.einsum("...ij,...j->...i", left_jacobian_so3(phi), xi[..., :3])

@@ -15,7 +15,7 @@ from pathlib import Path
 
 __all__ = ["execute_notebook"]
 
-_UUID = re.compile(r"\b[0-9a-f]{32}\b")
+_UUID = re.compile(r"(?<![0-9a-f])[0-9a-f]{32}(?![0-9a-f])")  # also inside IPY_MODEL_<id>
 
 
 def _stable_widget_ids(text: str, name: str) -> str:

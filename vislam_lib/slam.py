@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from scipy.linalg import LinAlgError, cholesky, solve_triangular
+from scipy.linalg.blas import dtrsm
 from threadpoolctl import threadpool_limits
 
 from .camera import TriangulationLimits, landmark_from_stereo, observe
@@ -296,20 +297,30 @@ def _retract(invariant: bool, mu, lm, delta):
     return mu @ exp_se3(delta[:6]), lm + dm
 
 
-def _stacked(Hp, Hm, PHt_rows, k):
-    """``H X`` for the structured H (pose block, one landmark block per observation) and a
-    (6 + 3k, m') matrix X of rows at [pose, landmark of obs 1, ...]: returns (4k, m')."""
-    out = Hp.reshape(4 * k, 6) @ PHt_rows[:6]
-    out += np.einsum("kij,kjm->kim", Hm, PHt_rows[6:].reshape(k, 3, -1)).reshape(4 * k, -1)
+def _stacked(Hp, Hm, X, k):
+    """``H X`` for the structured H (pose block, one landmark block per observation, r rows
+    each) and a (6 + 3k, n') matrix X of rows at [pose, landmark of obs 1, ...]: (r k, n').
+    With X = Σ[touched, :] this is H Σ from the touched rows only."""
+    m = Hp.shape[0] * Hp.shape[1]
+    out = Hp.reshape(m, 6) @ X[:6]
+    out += np.matmul(Hm, X[6:].reshape(k, 3, -1)).reshape(m, -1)
     return out
 
 
-def _sigma_Ht(Sigma_rows, Hp, Hm, k):
-    """``Σ[rows, touched] Hᵀ`` from the touched columns only: (n_rows, 4k)."""
-    PHt = Sigma_rows[:, :6] @ Hp.reshape(4 * k, 6).T
-    PHt += np.einsum("nkj,kij->nki", Sigma_rows[:, 6:].reshape(len(Sigma_rows), k, 3),
-                     Hm).reshape(-1, 4 * k)
-    return PHt
+def _compress_stereo(Hp, Hm, r, V):
+    """Exact 4 -> 3 row reduction of stereo observations when V is diagonal with equal
+    vL and vR noise: K_s predicts vL = vR with identical Jacobian rows, so the two rows are
+    one measurement of their mean with variance V_vv / 2 (a sufficient statistic).
+    Returns (Hp (k, 3, 6), Hm (k, 3, 3), r (k, 3), noise diagonal (3,)), or the
+    inputs and None when V does not allow it."""
+    if np.count_nonzero(V - np.diag(np.diag(V))) or V[1, 1] != V[3, 3]:
+        return Hp, Hm, r, None
+    keep = [0, 2]
+
+    def f(X):
+        return np.concatenate([X[:, keep], 0.5 * (X[:, 1:2] + X[:, 3:4])], axis=1)
+
+    return f(Hp), f(Hm), f(r), np.array([V[0, 0], V[2, 2], 0.5 * V[1, 1]])
 
 
 def _cholesky(S, t, what):
@@ -352,20 +363,26 @@ def _update(st: _JointState, slots, z, K_s, cTi, V, gate, t):
     if not ok.any():
         return nis[ok], np.zeros(0), n_gate, n_geom
     a = np.flatnonzero(ok)
-    k, m = len(a), 4 * len(a)
+    k = len(a)
     touched = np.concatenate([np.arange(6), cols[a].ravel()])
-    Hp_a, Hm_a, r_a, z_a = Hp[a], Hm[a], r[a].reshape(m), z[a]
-    VV = np.kron(np.eye(k), V)
-    # Σ Hᵀ from the touched columns, Cholesky of S, symmetric downdate Σ - Bᵀ B
-    PHt = _sigma_Ht(S_[:, touched], Hp_a, Hm_a, k)
-    S = _stacked(Hp_a, Hm_a, PHt[touched], k) + VV
+    z_a = z[a]
+    Hp_a, Hm_a, r_a, Vd = _compress_stereo(Hp[a], Hm[a], r[a], V)
+    m = Hp_a.shape[0] * Hp_a.shape[1]
+    # H Σ from the touched rows only, Cholesky of S = H Σ Hᵀ + V, then Bᵀ = Σ Hᵀ L⁻ᵀ by one
+    # in-place triangular solve, and the symmetric downdate Σ - Bᵀ B
+    HS = _stacked(Hp_a, Hm_a, S_[touched], k)  # (m, N) = H Σ[touched, :]
+    S = _stacked(Hp_a, Hm_a, HS[:, touched].T, k)
+    if Vd is not None:
+        S.flat[::m + 1] += np.tile(Vd, k)
+    else:
+        S.reshape(k, 4, k, 4)[np.arange(k), :, np.arange(k), :] += V
     L = _cholesky(S, t, f"{k} observations")
-    B = solve_triangular(L, PHt.T, lower=True, check_finite=False)  # (m, N)
-    y = solve_triangular(L, r_a, lower=True, check_finite=False)
-    delta = B.T @ y
+    Bt = dtrsm(1.0, L, HS.T, side=1, lower=1, trans_a=1, overwrite_b=1)  # (N, m), F-order
+    y = solve_triangular(L, r_a.reshape(m), lower=True, check_finite=False)
+    delta = Bt @ y
     if not np.isfinite(delta).all():
         raise FilterHealthError(f"step {t}: the state correction is not finite")
-    st.Sigma -= B.T @ B
+    st.Sigma -= Bt @ Bt.T  # numpy computes a product with its own transpose by syrk
     if st.off == 9:
         st.bias += delta[6:9]
     st.mu, st.lm = _retract(st.invariant, st.mu, st.lm, np.r_[delta[:6], delta[st.off:]])
