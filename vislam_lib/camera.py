@@ -61,6 +61,10 @@ def dpi_dq(q) -> np.ndarray:
     The report prints ``-q₄/q₂`` in the last row, and many solutions drop the leading
     ``1/q₃``: both are wrong (DESIGN §1, erratum 1)."""
     q = np.asarray(q, dtype=float)
+    ### BEGIN SOLUTION exercise="03.1"
+    ### hint="build J (..., 4, 4), vectorized over the leading axes, as in the docstring.
+    ### Keep the leading 1/q₃ on every entry, and the last row is -q₄/q₃ (the report's -q₄/q₂
+    ### is an erratum); q ∈ R⁴ is one homogeneous point, not a 3x4 matrix"
     inv3 = 1.0 / q[..., 2]
     J = np.zeros(q.shape[:-1] + (4, 4))
     J[..., 0, 0] = inv3
@@ -69,6 +73,7 @@ def dpi_dq(q) -> np.ndarray:
     J[..., 0, 2] = -q[..., 0] * inv3 * inv3
     J[..., 1, 2] = -q[..., 1] * inv3 * inv3
     J[..., 3, 2] = -q[..., 3] * inv3 * inv3
+    ### END SOLUTION
     return J
 
 

@@ -59,6 +59,12 @@ def update_landmarks(m, P, z, pose, K_s, cam_T_imu, V, gate: float | None = GATE
     ``S = H P Hᵀ + V``, ``K = P Hᵀ S⁻¹``, ``m ← m + K r``, ``P ← P - K S Kᵀ``.
     Returns ``(m_new, P_new, accepted (k,), nis (k,), in_front (k,))``; rejected landmarks
     (outside the χ² gate, or behind the camera: ``in_front`` False) keep their prior."""
+    ### BEGIN SOLUTION exercise="03.2"
+    ### hint="for all k landmarks at once: predict z and H_map with observe(), the residual r,
+    ### S = H P Hᵀ + V and its Cholesky factor L (raise FilterHealthError if it fails), the NIS
+    ### |L⁻¹ r|²; accept a landmark if it is in front of the camera (q₃ > 0) and its NIS is
+    ### within the gate (None: no gate); then m ← m + K r and P ← P - K S Kᵀ (as Bᵀ B with
+    ### B = L⁻¹ H P, never inv(S)) for the accepted ones, the prior for the others"
     obs = observe(K_s, cam_T_imu, pose, m)
     H = obs.H_map
     r = z - obs.z
@@ -80,6 +86,7 @@ def update_landmarks(m, P, z, pose, K_s, cam_T_imu, V, gate: float | None = GATE
     dm = np.einsum("kij,ki->kj", B, y)
     m_new = np.where(ok[:, None], m + dm, m)
     P_new = np.where(ok[:, None, None], P - np.swapaxes(B, 1, 2) @ B, P)
+    ### END SOLUTION
     return m_new, P_new, ok, nis, in_front
 
 

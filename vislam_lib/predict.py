@@ -62,8 +62,10 @@ def predict_pose(mu, Sigma, u, tau: float, W):
     u = np.asarray(u, dtype=float)
     if not np.isfinite(u).all():
         raise InputError(f"predict_pose: velocities must be finite, got {u}")
+    ### BEGIN SOLUTION exercise="02.1" hint="μ exp(τ u^) and F Σ Fᵀ + W, F = Ad(exp(-τ u^))"
     F = adjoint(exp_se3(-tau * u))
     return mu @ exp_se3(tau * u), F @ Sigma @ F.T + W
+    ### END SOLUTION
 
 
 def predict_joint(mu, Sigma, u, tau: float, W, n: int | None = None):
