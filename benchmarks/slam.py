@@ -90,8 +90,8 @@ def floor_seconds(N: int, m: int, repeats: int = 5, seed: int = 0) -> float:
 
 def syrk_ratio(res, config, sample: int, seed: int = 0) -> dict:
     """Median of (update time / one dsyrk of the same N and rows) over ``sample`` steps."""
-    N, m4, secs = update_cost(res.state_size, res.update_rows, res.update_time)
-    rows = m4 // 4 * rows_per_observation(config.sigma_px)
+    N, rows, secs = update_cost(res.state_size, res.update_rows, res.update_time)
+    m4 = rows // rows_per_observation(config.sigma_px) * 4  # the uncompressed 4k rows
     pick = np.unique(np.linspace(0, len(N) - 1, min(sample, len(N))).astype(int))
     with threadpool_limits(limits=config.blas_threads or None, user_api="blas"):
         ref = np.array([syrk_seconds(N[i], rows[i], seed=seed) for i in pick])

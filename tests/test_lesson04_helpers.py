@@ -44,8 +44,8 @@ def test_update_cost_of_a_run(small):
     res = run_slam(small)
     N, m, t = plot.update_cost(res.state_size, res.update_rows, res.update_time)
     assert len(N) == (res.update_rows > 0).sum() > 40
-    assert (m % 4 == 0).all() and (t > 0).all() and (N >= 6).all()
-    assert m.sum() in (3 * res.stats["accepted"], 4 * res.stats["accepted"])  # 4k (or 3k) rows
+    assert (m % 3 == 0).all() and (t > 0).all() and (N >= 6).all()
+    assert m.sum() == 3 * res.stats["accepted"]  # 3k rows: isotropic V is compressed exactly
 
 
 def test_syrk_seconds_runs_the_product():

@@ -531,31 +531,34 @@ def test_fixture_notebooks_run_up_to_their_first_exercise(fx_tree, fx_release, t
     assert "exercise 01.2" in run.errors[1].evalue and "axpy" in run.errors[1].evalue
 
 
-@pytest.mark.parametrize("path", REAL)
-def test_real_tests_pass_on_the_solution_and_fail_on_the_stub(path, real_release):
-    tests = code_tests(path)
-    source = run_notebook(path, root=ROOT)
-    assert cell_errors(source) == {}, "a test cell fails on the instructor's solution"
-    student = run_notebook(real_release / "notebooks" / path.name, root=real_release)
-    passing = sorted(set(tests) - set(cell_errors(student)))
-    assert passing == [], f"test cells that pass on the stubs (they test nothing): {passing}"
+def error_outputs(nb) -> dict:
+    """{cell index: ename} of the error outputs stored in a notebook."""
+    return {i: o.get("ename") for i, c in enumerate(nb.cells) if c.cell_type == "code"
+            for o in c.get("outputs", []) if o.get("output_type") == "error"}
 
 
 @pytest.mark.parametrize("path", REAL)
-def test_real_student_notebook_runs_up_to_its_first_exercise(path, tmp_path):
-    """With the library exercises of the earlier lessons done (a student who did them)."""
+def test_real_lesson_passes_on_the_solution_and_fails_on_its_stubs(path, tmp_path):
+    """One run of the student version of each lesson, as a student who did the library
+    exercises of the earlier lessons: no cell fails before the first exercise (a cell that
+    calls one of this lesson's library exercises must come after its prompt), and every
+    test cell fails on the stubs. On the instructor's solution the same test cells pass: the
+    stored outputs hold no error, and nbval re-executes the lesson and compares them."""
+    assert error_outputs(nbformat.read(path, 4)) == {}, "a stored output of the lesson is an error"
     k = int(path.name[:2]) if path.name[:2].isdigit() else None
     out = tmp_path / "student"
     release(out, ROOT, solved=lessons_before(ROOT, k).__contains__)
     nb_path = out / "notebooks" / path.name
-    nb = nbformat.read(nb_path, 4)
-    n = first_exercise(nb)
-    run = run_notebook(nb_path, root=out, upto=n)
-    errors = {f"cell {i + 1}": f"{e.ename}: {e.evalue[:200]}" for i, e in run.errors.items()}
-    assert not errors, (
+    n = first_exercise(nbformat.read(nb_path, 4))
+    run = run_notebook(nb_path, root=out)
+    early = {f"cell {i + 1}": f"{e.ename}: {e.evalue[:200]}" for i, e in run.errors.items()
+             if i < n}
+    assert not early, (
         f"{path.name} fails before its first exercise (cell {n + 1}) for a student who did the "
-        f"earlier lessons: {errors}. A cell that calls one of this lesson's library exercises "
+        f"earlier lessons: {early}. A cell that calls one of this lesson's library exercises "
         "must come after the exercise's prompt (ideally after its test cell).")
+    passing = sorted(set(code_tests(path)) - set(cell_errors(run)))
+    assert passing == [], f"test cells that pass on the stubs (they test nothing): {passing}"
 
 
 # ------------------------------------------------------------------------ the student's pytest

@@ -51,18 +51,22 @@ class MapResult:
         return int(self.initialized.sum())
 
 
-def update_landmarks(m, P, z, pose, K_s, cam_T_imu, V, gate: float | None = GATE_CHI2_4):
+def update_landmarks(m, P, z, pose, K_s, cam_T_imu, V, gate: float | None = GATE_CHI2_4,
+                     min_depth: float = 1.0):
     """EKF update of k independent landmarks observed from one known pose.
 
     m: (k, 3) means, P: (k, 3, 3) covariances, z: (k, 4) pixels, pose: (4, 4) world_T_imu,
     V: (4, 4) pixel noise. For each landmark ``H = K_s dπ/dq(q) oTi μ⁻¹ Pᵀ`` (4x3),
     ``S = H P Hᵀ + V``, ``K = P Hᵀ S⁻¹``, ``m ← m + K r``, ``P ← P - K S Kᵀ``.
     Returns ``(m_new, P_new, accepted (k,), nis (k,), in_front (k,))``; rejected landmarks
-    (outside the χ² gate, or behind the camera: ``in_front`` False) keep their prior."""
+    (outside the χ² gate, or predicted closer than ``min_depth`` m in front of the camera:
+    ``in_front`` False, NIS NaN) keep their prior. Near the camera plane H grows like
+    1/q₃², so a drifting landmark would pass the gate and collapse P: it is not used."""
     ### BEGIN SOLUTION exercise="03.2"
     ### hint="for all k landmarks at once: predict z and H_map with observe(), the residual r,
     ### S = H P Hᵀ + V and its Cholesky factor L (raise FilterHealthError if it fails), the NIS
-    ### |L⁻¹ r|²; accept a landmark if it is in front of the camera (q₃ > 0) and its NIS is
+    ### |L⁻¹ r|²; accept a landmark if it is in front of the camera (q₃ > min_depth; use S = I
+    ### for the others, so that their Cholesky cannot fail) and its NIS is
     ### within the gate (None: no gate); then m ← m + K r and P ← P - K S Kᵀ (as Bᵀ B with
     ### B = L⁻¹ H P, never inv(S)) for the accepted ones, the prior for the others"
     obs = observe(K_s, cam_T_imu, pose, m)
@@ -70,6 +74,8 @@ def update_landmarks(m, P, z, pose, K_s, cam_T_imu, V, gate: float | None = GATE
     r = z - obs.z
     PHt = P @ np.swapaxes(H, 1, 2)  # (k, 3, 4)
     S = H @ PHt + V
+    in_front = obs.q[:, 2] > min_depth
+    S[~in_front] = np.eye(4)  # not used: keeps the Cholesky of the others meaningful
     try:
         L = np.linalg.cholesky(S)
     except np.linalg.LinAlgError as err:
@@ -78,8 +84,7 @@ def update_landmarks(m, P, z, pose, K_s, cam_T_imu, V, gate: float | None = GATE
     # B = L⁻¹ (P Hᵀ)ᵀ, y = L⁻¹ r; then K r = Bᵀ y and K S Kᵀ = Bᵀ B (symmetric downdate)
     B = np.linalg.solve(L, np.swapaxes(PHt, 1, 2))  # (k, 4, 3)
     y = np.linalg.solve(L, r[..., None])[..., 0]  # (k, 4)
-    nis = np.einsum("ki,ki->k", y, y)
-    in_front = obs.q[:, 2] > 0
+    nis = np.where(in_front, np.einsum("ki,ki->k", y, y), np.nan)
     ok = in_front.copy()
     if gate is not None:
         ok &= nis <= gate
@@ -108,6 +113,7 @@ def map_landmarks(ds, poses, sigma_px: float = 1.0, gate: float | None = GATE_CH
     V = ``sigma_px² I₄``."""
     poses = _validate(ds, poses)
     V = sigma_px**2 * np.eye(4)
+    min_depth = (limits or TriangulationLimits()).min_depth
     M = ds.n_landmarks
     means = np.full((M, 3), np.nan)
     covs = np.zeros((M, 3, 3))
@@ -122,7 +128,7 @@ def map_landmarks(ds, poses, sigma_px: float = 1.0, gate: float | None = GATE_CH
         if known.any():
             j = ids[known]
             m_new, P_new, ok, nis, front = update_landmarks(means[j], covs[j], z[known], poses[t],
-                                                            K_s, cTi, V, gate)
+                                                            K_s, cTi, V, gate, min_depth)
             means[j], covs[j] = m_new, P_new
             used += int(ok.sum())
             rej_gate += int((~ok & front).sum())

@@ -87,6 +87,7 @@ def execute_notebook(path, timeout: int = 900, kernel_name: str = "python3") -> 
         resources={"metadata": {"path": str(path.parent.resolve())}},
         record_timing=False,
         store_widget_state=True,
+        coalesce_streams=True,  # one stdout output per cell, however the kernel chunked it
     )
     client.execute()
     text = _stable_widget_ids(nb, path.stem)

@@ -369,8 +369,8 @@ def update_cost(state_size, update_rows, update_time):
 
     Inputs are (T,) per step, as in ``SlamResult.state_size``, ``update_rows``,
     ``update_time``. ``N`` is the state dimension the update ran on: the size after the
-    previous step (new landmarks enter, and old ones leave, after the update); ``m = 4k``
-    the rows of its H."""
+    previous step (new landmarks enter, and old ones leave, after the update); ``m`` the
+    rows of its H (3k for k stereo observations after the exact 4 -> 3 compression)."""
     size = np.asarray(state_size)
     rows = np.asarray(update_rows)
     secs = np.asarray(update_time, dtype=float)

@@ -91,7 +91,8 @@ class SlamResult:
     reprojection: post-update pixel error norm of every accepted observation;
     state_size: (T,) dimension N of the joint state after each step;
     update_time: (T,) seconds spent in the joint update of each step (0 without one);
-    update_rows: (T,) rows m = 4k of that update's H (k accepted observations);
+    update_rows: (T,) rows m of that update's H: 3k for k accepted stereo observations
+        (4k when V does not allow the exact 4 -> 3 compression);
     gyro_bias, gyro_bias_std: (T, 3) the estimated gyro bias and its std (with gyro_bias);
     stats: counts and timing."""
 
@@ -196,10 +197,10 @@ def _run_slam(ds, config: SlamConfig, progress, T0) -> SlamResult:
             known = slots >= 0
             if known.any():
                 t0 = time.perf_counter()
-                nis, rep, n_gate, n_geom = _update(st, slots[known], z[known], K_s, cTi, V,
-                                                   config.gate, t)
+                nis, rep, n_gate, n_geom, rows = _update(st, slots[known], z[known], K_s, cTi, V,
+                                                   config.gate, t, config.limits.min_depth)
                 upd_time[t] = time.perf_counter() - t0
-                upd_rows[t] = 4 * len(nis)
+                upd_rows[t] = rows
                 t_update += upd_time[t]
                 st.last_seen[slots[known]] = t
                 nis_all.append(nis)
@@ -332,12 +333,13 @@ def _cholesky(S, t, what):
                                 ) from err
 
 
-def _update(st: _JointState, slots, z, K_s, cTi, V, gate, t):
+def _update(st: _JointState, slots, z, K_s, cTi, V, gate, t, min_depth: float = 1.0):
     """Gate, then one joint update with the accepted observations.
-    Returns (nis of accepted, post-update reprojection of accepted, #gated, #behind)."""
+    Returns (nis of accepted, post-update reprojection of accepted, #gated, #behind,
+    rows of the update)."""
     S_ = st.Sigma
     obs = observe(K_s, cTi, st.mu, st.lm[slots])
-    front = obs.q[:, 2] > 0
+    front = obs.q[:, 2] > min_depth  # near the camera plane H blows up like 1/q₃²
     r = z - obs.z
     Hp, Hm = _jacobians(st, obs)
     cols = _landmark_cols(slots, st.off)
@@ -348,6 +350,7 @@ def _update(st: _JointState, slots, z, K_s, cTi, V, gate, t):
     X = Hp @ Spm @ np.swapaxes(Hm, 1, 2)
     Si = Hp @ Spp @ np.swapaxes(Hp, 1, 2) + X + np.swapaxes(X, 1, 2)
     Si += Hm @ Smm @ np.swapaxes(Hm, 1, 2) + V
+    Si[~front] = np.eye(4)  # not used
     try:
         Li = np.linalg.cholesky(Si)
     except np.linalg.LinAlgError as err:
@@ -361,7 +364,7 @@ def _update(st: _JointState, slots, z, K_s, cTi, V, gate, t):
     n_gate = int((front & ~ok).sum())
     n_geom = int((~front).sum())
     if not ok.any():
-        return nis[ok], np.zeros(0), n_gate, n_geom
+        return nis[ok], np.zeros(0), n_gate, n_geom, 0
     a = np.flatnonzero(ok)
     k = len(a)
     touched = np.concatenate([np.arange(6), cols[a].ravel()])
@@ -388,7 +391,7 @@ def _update(st: _JointState, slots, z, K_s, cTi, V, gate, t):
     st.mu, st.lm = _retract(st.invariant, st.mu, st.lm, np.r_[delta[:6], delta[st.off:]])
     post = observe(K_s, cTi, st.mu, st.lm[slots[a]]).z
     reproj = np.linalg.norm(z_a - post, axis=1)
-    return nis[a], reproj, n_gate, n_geom
+    return nis[a], reproj, n_gate, n_geom, m
 
 
 def _initialize(st: _JointState, ids, z, K, b, iTc, V, limits, t) -> int:
