@@ -251,7 +251,7 @@ def plot_topdown(trajectories: dict, covs: dict | None = None, landmarks=None, a
 
 
 def save_run_figure(path, ds, est, dead_reckoning=None, landmarks=None, covs=None,
-                    title: str | None = None) -> None:
+                    title: str | None = None, label: str = "estimate") -> None:
     """The figure of ``vislam run``: estimate, dead reckoning, ground truth (when the data
     has it) and the map, from above; written as PNG to ``path``."""
     from matplotlib.figure import Figure  # no pyplot: works under any backend
@@ -261,9 +261,9 @@ def save_run_figure(path, ds, est, dead_reckoning=None, landmarks=None, covs=Non
         trajs["ground truth"] = ds.gt_poses
     if dead_reckoning is not None and dead_reckoning is not est:
         trajs["dead reckoning"] = dead_reckoning
-    trajs["estimate"] = est
+    trajs[label] = est
     fig = Figure(figsize=(7, 6))
-    plot_topdown(trajs, covs={"estimate": covs} if covs is not None else None,
+    plot_topdown(trajs, covs={label: covs} if covs is not None else None,
                  landmarks=landmarks, ax=fig.add_subplot(), title=title)
     fig.savefig(path, dpi=110, bbox_inches="tight")
 

@@ -120,8 +120,10 @@ def run(ds, mode: str = "slam", out="out", config: SlamConfig | None = None,
         from .plot import save_run_figure
 
         name = {"dead-reckoning": "trajectory.png", "mapping": "map.png", "slam": "slam.png"}[mode]
+        label = {"dead-reckoning": "dead reckoning", "slam": "SLAM",
+                 "mapping": f"poses ({poses})"}[mode]
         save_run_figure(out / name, ds, est, dead_reckoning=dr, landmarks=landmarks,
-                        covs=est_covs, title=f"{ds.name}: {mode}")
+                        covs=est_covs, title=f"{ds.name}: {mode}", label=label)
     summary = _round(summary)
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n")
     return summary
