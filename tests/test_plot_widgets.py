@@ -198,3 +198,23 @@ def test_fd_jacobian_of_a_known_function():
     assert np.allclose(J[:, 2].reshape(3, 3), lie.hat([0, 0, 1.0]))
     with pytest.raises(ValueError, match=r"\(n,\)"):
         fd_jacobian(f, np.zeros((3, 1)))
+
+
+def test_bias_filter_figure_and_explorer():
+    """Lesson 06's widget: the drawing function runs the bias filter and draws three axes;
+    the explorer wires two log sliders to it."""
+    from vislam_lib import widgets
+    from vislam_lib.sim import Faults, simulate
+
+    ds = simulate(n_steps=120, seed=4, sigma_v=0.1, sigma_w=0.01,
+                  faults=Faults(gyro_bias=(-0.01, -0.01, 0.0)))
+    fig = widgets.draw_bias_filter(ds, bias_walk=1e-4, truth=np.array([-0.01, -0.01, 0.0]))
+    assert len(fig.axes) == 3 and "gate accepts" in fig._suptitle.get_text()
+    assert len(fig.axes[0].lines) >= 2  # the estimate and the injected value
+    seen = []
+    box = widgets.bias_explorer(ds, draw=lambda d, w, p: seen.append((w, p)))
+    sliders = box.children[0].children
+    assert [s.description for s in sliders] == ["bias walk", "bias prior"]
+    assert all(not s.continuous_update for s in sliders)
+    sliders[0].value = 1e-3
+    assert seen[-1][0] == sliders[0].value

@@ -221,3 +221,8 @@ def test_bad_arguments():
         simulate(scenario="moon", n_steps=10)
     with pytest.raises(ValueError, match="outlier_rate"):
         simulate(n_steps=10, outlier_rate=1.5)
+
+
+def test_too_short_a_drive_gives_a_clear_error():
+    with pytest.raises(ValueError, match="no landmark is tracked in 2 steps"):
+        simulate(n_steps=2, seed=1)

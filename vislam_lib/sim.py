@@ -444,6 +444,9 @@ def simulate(scenario: str = "urban", n_steps: int | None = 1000, seed: int = 0,
     cand, start, L = _tracks(first, length, T, r_track, new_tracks, dropout, min_track)
     landmarks = pts[cand]  # landmark j = track j, numbered by start step
     M = len(cand)
+    if M == 0:
+        raise ValueError(f"simulate: no landmark is tracked in {T} steps (a track lasts at "
+                         f"least min_track = {min_track} steps); simulate more steps")
     rep = np.repeat(np.arange(M), L)
     offs = np.concatenate([[0], np.cumsum(L)[:-1]])
     step = start[rep] + (np.arange(int(L.sum())) - np.repeat(offs, L))
