@@ -26,3 +26,12 @@ def rng():
     import numpy as np
 
     return np.random.default_rng(12345)
+
+
+@pytest.fixture(autouse=True)
+def _close_figures():
+    """Every test leaves no open matplotlib figure behind."""
+    yield
+    import matplotlib.pyplot as plt
+
+    plt.close("all")

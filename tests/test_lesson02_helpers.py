@@ -16,12 +16,6 @@ from vislam_lib.sim import simulate
 from vislam_lib.widgets import draw_prediction, prediction_explorer
 
 
-@pytest.fixture(autouse=True)
-def _close_figures():
-    yield
-    plt.close("all")
-
-
 @pytest.fixture(scope="module")
 def drive():
     """A short simulated drive with ground truth (default noise σ_v = 0.3, σ_ω = 0.05)."""

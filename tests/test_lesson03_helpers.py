@@ -14,12 +14,6 @@ from vislam_lib.mapping import GATE_CHI2_4, map_landmarks
 from vislam_lib.sim import simulate
 
 
-@pytest.fixture(autouse=True)
-def _close_figures():
-    yield
-    plt.close("all")
-
-
 @pytest.fixture(scope="module")
 def drive():
     return simulate(n_steps=120, seed=21)

@@ -13,12 +13,6 @@ from vislam_lib.sim import simulate
 from vislam_lib.slam import SlamConfig, default_noise, run_slam
 
 
-@pytest.fixture(autouse=True)
-def _close_figures():
-    yield
-    plt.close("all")
-
-
 @pytest.fixture(scope="module")
 def small():
     return subsample(simulate(n_steps=60, seed=3), every=6)
