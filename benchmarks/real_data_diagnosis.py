@@ -25,6 +25,7 @@ import numpy as np
 
 from vislam_lib import diagnose as dg
 from vislam_lib.data import DataError, load
+from vislam_lib.plot import altitude_ranges
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT = ROOT.parent / "shared" / "data" / "03.npz"
@@ -46,10 +47,8 @@ def _fmt(fit) -> str:
 
 
 def _altitudes(ds, model, still=None):
-    p = dg.dead_reckon(ds, model, still)[:, :3, 3]
-    A = np.c_[p[:, 0], p[:, 1], np.ones(len(p))]
-    c = np.linalg.lstsq(A, p[:, 2], rcond=None)[0]
-    return np.ptp(p[:, 2]), np.ptp(p[:, 2] - A @ c)
+    """(raw, plane-removed) altitude range of the model's dead reckoning."""
+    return altitude_ranges(dg.dead_reckon(ds, model, still))
 
 
 def _row(label, ds_raw, pairs_raw, keep, model, text):
