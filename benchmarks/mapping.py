@@ -33,9 +33,10 @@ from pathlib import Path
 
 import numpy as np
 
-from vislam_lib import data, mapping, predict
-from vislam_lib.datasets import load_lesson
-from vislam_lib.errors import FilterHealthError
+from vislam_lib import data
+from vislam_lib.core import mapping, predict
+from vislam_lib.core.errors import FilterHealthError
+from vislam_lib.data.lesson_sets import load_lesson
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT = ROOT.parent / "shared" / "data" / "03.npz"

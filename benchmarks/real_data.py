@@ -34,11 +34,12 @@ from pathlib import Path
 
 import numpy as np
 
-from vislam_lib import corrections, runner
+from vislam_lib.cli import run_job
+from vislam_lib.core.metrics import altitude_ranges
+from vislam_lib.core.predict import dead_reckoning
+from vislam_lib.core.slam import SlamConfig, run_slam
 from vislam_lib.data import DataError, load
-from vislam_lib.plot import altitude_ranges
-from vislam_lib.predict import dead_reckoning
-from vislam_lib.slam import SlamConfig, run_slam
+from vislam_lib.experiments import corrections
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT = ROOT.parent / "shared" / "data" / "03.npz"
@@ -64,9 +65,9 @@ def configurations(sigma_px: float | None = None) -> list[tuple[str, str, SlamCo
 
 
 def figures(result) -> dict:
-    """The row of one run: runner.real_data_figures plus the plane-removed altitude range,
+    """The row of one run: run_job.real_data_figures plus the plane-removed altitude range,
     the final bias (± std) and the filter's run time."""
-    row = dict(runner.real_data_figures(result))
+    row = dict(run_job.real_data_figures(result))
     row["altitude_range_flat_m"] = altitude_ranges(result.poses)[1]
     row["runtime_s"] = float(result.stats["runtime_s"])
     row["observations"] = int(result.stats["observations"])

@@ -23,9 +23,9 @@ from pathlib import Path
 
 import numpy as np
 
-from vislam_lib import diagnose as dg
+from vislam_lib.core.metrics import altitude_ranges
 from vislam_lib.data import DataError, load
-from vislam_lib.plot import altitude_ranges
+from vislam_lib.experiments import diagnose as dg
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT = ROOT.parent / "shared" / "data" / "03.npz"
@@ -203,7 +203,7 @@ def main(argv=None) -> int:
     diagnose(ds, args.bootstrap)
 
     if not args.no_sim:
-        from vislam_lib import sim
+        from vislam_lib.data import sim
 
         truth = {"gyro_bias": (-0.01, -0.01, 0.002), "omega_rotation": (0.05, -0.04, 0.0),
                  "velocity_scale": 1.03}

@@ -6,7 +6,7 @@
    process on the same number of BLAS threads as the filter (one, ``SlamConfig.blas_threads``):
    the median ratio over a sample of steps (target within 2x). ``N`` is the state size the
    update ran on and the rows are those of the downdate ``Σ - BᵀB``: 3 per observation, as
-   the filter compresses the equal vL/vR rows of rectified stereo (``slam._compress_stereo``);
+   the filter compresses the equal vL/vR rows of rectified stereo (``slam.compress_stereo``);
    the ratio against the textbook 4 rows per observation is printed beside it, and the ratio
    against the update's BLAS floor (Cholesky of S + triangular solve + syrk, same sizes).
 4. The speed-up over the textbook dense filter (``slam.run_slam_dense``: dense F, full H,
@@ -41,10 +41,10 @@ from pathlib import Path
 import numpy as np
 from threadpoolctl import threadpool_info, threadpool_limits
 
-from vislam_lib import slam
+from vislam_lib.core import slam
 from vislam_lib.data import DataError, load, subsample
-from vislam_lib.datasets import load_lesson
-from vislam_lib.plot import syrk_seconds, update_cost
+from vislam_lib.data.lesson_sets import load_lesson
+from vislam_lib.lessons.figures import syrk_seconds, update_cost
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_03 = ROOT.parent / "shared" / "data" / "03.npz"
@@ -61,7 +61,7 @@ def rows_per_observation(sigma_px: float) -> int:
     """Rows one stereo observation adds to the downdate: 3 when the filter compresses the
     equal vL/vR rows (isotropic V), else 4."""
     V = sigma_px**2 * np.eye(4)
-    *_, Vd = slam._compress_stereo(np.zeros((1, 4, 6)), np.zeros((1, 4, 3)), np.zeros((1, 4)), V)
+    *_, Vd = slam.compress_stereo(np.zeros((1, 4, 6)), np.zeros((1, 4, 3)), np.zeros((1, 4)), V)
     return 4 if Vd is None else 3
 
 

@@ -1,0 +1,41 @@
+"""The lesson datasets regenerate bit for bit and are found where the docs say."""
+
+import numpy as np
+import pytest
+
+from vislam_lib.data import lesson_sets
+from vislam_lib.data.lesson_sets import LESSONS, data_dir, lesson_path, load_lesson
+
+
+def test_short_lesson_regenerates_bit_for_bit(tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("VISLAM_DATA", str(tmp_path))
+    path = lesson_path("short")  # generated on first use, with a progress message
+    err = capsys.readouterr().err
+    assert path == tmp_path / "short.npz" and "generating the lesson dataset 'short'" in err
+    assert "wrote" in err and "differs" not in err
+    assert lesson_sets.sha256(path) == LESSONS["short"].sha256
+    ds = load_lesson("short", extrinsic="raw")  # found, not generated again
+    assert "generating" not in capsys.readouterr().err
+    assert ds.name == "short" and ds.n_steps == 1000 and 3000 < ds.n_landmarks < 10000
+    per_step = ds.observations_per_step
+    assert 60 <= per_step.mean() <= 110 and per_step.max() <= 140
+    assert 8 <= np.median(ds.observations_per_landmark) <= 15
+
+
+def test_lessons_are_documented_commands():
+    short, long = LESSONS["short"], LESSONS["long"]
+    assert short.command == "vislam simulate --scenario urban --seed 1 --steps 1000 " \
+        "--out data/short.npz"
+    assert long.n_steps == 3000 and long.seed != short.seed
+    for lesson in LESSONS.values():
+        assert len(lesson.sha256) == 64 and int(lesson.sha256, 16) >= 0
+
+
+def test_data_dir_order(tmp_path, monkeypatch):
+    monkeypatch.setenv("VISLAM_DATA", str(tmp_path / "x"))
+    assert data_dir() == tmp_path / "x"
+    monkeypatch.delenv("VISLAM_DATA")
+    assert data_dir().name in ("data", "vislam")
+    assert lesson_path("long", generate=False).name == "long.npz"
+    with pytest.raises(ValueError, match="unknown lesson dataset"):
+        lesson_path("medium")

@@ -1,0 +1,252 @@
+"""Lesson 02's helpers: the Monte Carlo NEES of the prediction (vislam_lib.experiments.prediction_nees), the
+error plots (vislam_lib.lessons.figures section 3) and the W-scale / time-step widget (widgets section 2)."""
+
+from functools import partial
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pytest
+
+from vislam_lib.core import lie, metrics
+from vislam_lib.core.errors import InputError
+from vislam_lib.core.predict import dead_reckoning, motion_noise
+from vislam_lib.data.sim import simulate
+from vislam_lib.experiments.montecarlo import run_monte_carlo
+from vislam_lib.experiments.prediction_nees import (
+    coarse_dead_reckoning,
+    position_error,
+    prediction_nees_run,
+)
+from vislam_lib.lessons import figures
+from vislam_lib.lessons.widgets import draw_prediction, prediction_explorer
+
+
+@pytest.fixture(scope="module")
+def drive():
+    """A short simulated drive with ground truth (default noise σ_v = 0.3, σ_ω = 0.05)."""
+    return simulate(n_steps=120, seed=7)
+
+
+def _line(ax, label):
+    return next(line for line in ax.lines if line.get_label() == label)
+
+
+# ------------------------------------------------------------------ Monte Carlo NEES
+def test_monte_carlo_nees_matched_w_inside_band_mistuned_outside():
+    """The issue's test: the Monte Carlo NEES of the matched W lies inside the 95% χ² band;
+    W/10 (overconfident) lies above it and 10 W (underconfident) below it."""
+    R, n = 25, 150
+    fn = partial(prediction_nees_run, w_scales=(1.0, 0.1, 10.0), n_steps=n)
+    runs = run_monte_carlo(fn, range(R), processes=2)
+    assert runs.shape == (R, 3, n - 1)
+    anees = metrics.anees(runs)  # (3, n-1): per W scale, per step, averaged over runs
+    lo, hi = metrics.nees_band(6, R)
+    assert np.allclose([lo, hi], [4.72, 7.43], atol=0.01)
+    matched, small, large = anees
+    inside = np.mean((matched > lo) & (matched < hi))
+    assert inside >= 0.9, f"matched W: only {inside:.0%} of steps inside [{lo:.2f}, {hi:.2f}]"
+    assert lo < matched.mean() < hi and 5.0 < matched.mean() < 7.0
+    assert np.all(small > hi) and small.mean() > 40  # W/10: NEES ≈ 10 x 6
+    assert np.all(large < lo) and large.mean() < 0.8  # 10 W: NEES ≈ 6 / 10
+
+
+def test_nees_run_is_deterministic_and_linear_in_the_scale():
+    a = prediction_nees_run(3, w_scales=(1.0, 0.5, 4.0), n_steps=40)
+    b = prediction_nees_run(3, w_scales=(1.0,), n_steps=40)
+    assert a.shape == (3, 39) and np.array_equal(a[0], b[0])
+    # Σ0 = 0, so Σ_t is linear in W and the NEES scales like 1/k
+    assert np.allclose(a[1], 2 * a[0]) and np.allclose(a[2], a[0] / 4)
+    assert not np.allclose(prediction_nees_run(4, n_steps=40)[0], a[0])
+
+
+def test_nees_run_equals_the_definition():
+    """Row 0 is eᵀ Σ⁻¹ e with e = log(μ⁻¹ T_true) of dead reckoning with motion_noise."""
+    ds = simulate(n_steps=30, seed=11)
+    poses, covs = dead_reckoning(ds.twists, ds.tau, W=motion_noise(0.3, 0.05, ds.tau),
+                                 T0=ds.gt_poses[0])
+    e = lie.log_se3(lie.inv_se3(poses) @ ds.gt_poses)[1:]
+    ref = np.einsum("ti,ti->t", e, np.linalg.solve(covs[1:], e[..., None])[..., 0])
+    assert np.allclose(prediction_nees_run(11, n_steps=30)[0], ref, rtol=1e-9)
+
+
+def test_nees_run_with_a_constant_w():
+    """The report's constant W = 1e-4 I: on this drive rotation is over-, position
+    underestimated; the NEES is that of the matched run with Σ computed from 1e-4 I."""
+    out = prediction_nees_run(2, n_steps=30, W=1e-4 * np.eye(6))
+    ds = simulate(n_steps=30, seed=2)
+    poses, covs = dead_reckoning(ds.twists, ds.tau, W=1e-4 * np.eye(6), T0=ds.gt_poses[0])
+    assert np.allclose(out[0], metrics.nees(poses[1:], covs[1:], ds.gt_poses[1:]))
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    ({"w_scales": (1.0, 0.0)}, "scales > 0"),
+    ({"w_scales": ()}, "scales"),
+    ({"w_scales": (np.nan,)}, "scales"),
+    ({"n_steps": 1}, "n_steps >= 2"),
+    ({"W": np.eye(3)}, r"\(6, 6\)"),
+])
+def test_nees_run_bad_input(kwargs, match):
+    with pytest.raises(InputError, match=match):
+        prediction_nees_run(0, **{"n_steps": 10, **kwargs})
+
+
+# ------------------------------------------------------------------ coarse dead reckoning
+def test_coarse_dead_reckoning_every_1_is_dead_reckoning(drive):
+    run = coarse_dead_reckoning(drive, every=1, w_scale=2.0)
+    W = 2.0 * motion_noise(0.3, 0.05, drive.tau)
+    poses, covs = dead_reckoning(drive.twists, drive.tau, W=W, T0=drive.gt_poses[0])
+    assert np.allclose(run.poses, poses) and np.allclose(run.covs, covs)
+    assert np.array_equal(run.steps, np.arange(drive.n_steps))
+    assert np.allclose(run.gt, drive.gt_poses)
+    assert np.isclose(run.t[0], 0.0) and np.allclose(np.diff(run.t), drive.tau)
+
+
+def test_coarse_dead_reckoning_holds_each_sample(drive):
+    """every = 5: the twist of step 5k is held for τ' = t_{5k+5} - t_{5k}, and W grows like τ'²."""
+    run = coarse_dead_reckoning(drive, every=5)
+    steps = np.arange(0, drive.n_steps, 5)
+    assert np.array_equal(run.steps, steps)
+    tau = np.diff(drive.time_stamps[steps])
+    step1 = lie.exp_se3(tau[0] * drive.twists[0])
+    assert np.allclose(run.poses[1], drive.gt_poses[0] @ step1)
+    assert np.allclose(run.W, motion_noise(0.3, 0.05, tau))
+    fine = coarse_dead_reckoning(drive, every=1)
+    assert np.allclose(np.diag(run.W[0]) / np.diag(fine.W[0]), (tau[0] / drive.tau[0]) ** 2)
+    # one noisy sample held 5 times as long: the final position variance is about 5x larger
+    ratio = np.trace(run.covs[-1][:3, :3]) / np.trace(fine.covs[run.steps[-1]][:3, :3])
+    assert 3.0 < ratio < 7.0
+
+
+def test_coarse_dead_reckoning_bad_input(drive):
+    with pytest.raises(InputError, match="every"):
+        coarse_dead_reckoning(drive, every=0)
+    with pytest.raises(InputError, match="scale"):
+        coarse_dead_reckoning(drive, w_scale=-1.0)
+    ds = simulate(n_steps=10, seed=1)
+    ds.meta.pop("sigma_v")
+    with pytest.raises(InputError, match="sigma_v"):
+        coarse_dead_reckoning(ds)
+    assert coarse_dead_reckoning(ds, sigma_v=0.3).covs.shape == (10, 6, 6)
+
+
+def test_position_error_is_r_rho_to_first_order(rng):
+    mu = lie.exp_se3(rng.normal(size=(50, 6)))
+    delta = 1e-4 * rng.normal(size=(50, 6))
+    gt = mu @ lie.exp_se3(delta)
+    A = rng.normal(size=(50, 6, 6))
+    covs = A @ np.swapaxes(A, 1, 2)
+    err, sigma = position_error(mu, gt, covs)
+    R = mu[:, :3, :3]
+    assert np.allclose(err, np.einsum("tij,tj->ti", R, delta[:, :3]), atol=1e-7)
+    cov_w = R @ covs[:, :3, :3] @ np.swapaxes(R, 1, 2)
+    assert np.allclose(sigma**2, np.diagonal(cov_w, axis1=1, axis2=2))
+    with pytest.raises(InputError, match=r"\(T, 6, 6\)"):
+        position_error(mu, gt, covs[:-1])
+
+
+def test_position_error_covers_the_simulated_error():
+    """Matched W: over 20 drives the x/y errors fall outside ±2σ at about 5% of the steps."""
+    out = []
+    for seed in range(20):
+        run = coarse_dead_reckoning(simulate(n_steps=100, seed=seed), every=1)
+        err, sigma = position_error(run.poses, run.gt, run.covs)
+        out.append(np.abs(err[1:, :2]) > 2 * sigma[1:, :2])
+    outside = np.mean(out)
+    assert 0.02 < outside < 0.09, outside
+
+
+# ------------------------------------------------------------------ plots (section 3)
+def test_draw_error_band_draws_the_envelope():
+    fig, ax = plt.subplots()
+    t = np.linspace(0, 10, 11)
+    sigma = np.sqrt(t + 1)
+    line, band = figures.draw_error_band(ax, t, 0.1 * t, sigma, nsigma=3, label="error x")
+    assert np.allclose(line.get_ydata(), 0.1 * t) and line.get_label() == "error x"
+    verts = band.get_paths()[0].vertices
+    assert np.isclose(verts[:, 1].max(), 3 * sigma.max()) and np.isclose(verts[:, 1].min(),
+                                                                         -3 * sigma.max())
+    assert band.get_label() == "error x ±3σ"
+    with pytest.raises(ValueError, match=r"\(T,\)"):
+        figures.draw_error_band(ax, t, t[:-1], sigma)
+
+
+def test_plot_position_error_one_row_per_axis(drive):
+    run = coarse_dead_reckoning(drive)
+    err, sigma = position_error(run.poses, run.gt, run.covs)
+    fig, axes = figures.plot_position_error(run.t, err, sigma, nsigma=2, title="DR")
+    assert len(axes) == 3
+    for k, name in enumerate("xyz"):
+        assert np.allclose(_line(axes[k], f"error {name}").get_ydata(), err[:, k])
+    assert axes[0].get_title() == "DR" and axes[2].get_xlabel() == "time (s)"
+    with pytest.raises(ValueError, match=r"\(T, 3\)"):
+        figures.plot_position_error(run.t, err[:, :2], sigma[:, :2])
+
+
+def test_plot_nees_side_by_side():
+    t = np.arange(20) * 0.1
+    band = metrics.nees_band(6, 25)
+    fig, axes = figures.plot_nees(t, {"W/10": np.full(20, 60.0), "W": np.full(20, 6.0)}, band)
+    assert len(axes) == 2 and axes[0].get_yscale() == "log"
+    assert np.allclose(_line(axes[1], "W").get_ydata(), 6.0)
+    lo, hi = band
+    patch = next(p for p in axes[0].patches if p.get_label().startswith("95% band"))
+    assert patch.get_label() == f"95% band [{lo:.2f}, {hi:.2f}]"
+    ys = patch.get_transform().transform(patch.get_path().vertices)  # display coordinates
+    lo_hi = axes[0].transData.inverted().transform(ys)[:, 1]
+    assert np.isclose(lo_hi.min(), lo) and np.isclose(lo_hi.max(), hi)
+    assert [x.get_text() for x in fig.legends[0].get_texts()] == [patch.get_label(), "expected 6"]
+    with pytest.raises(ValueError, match="at least one"):
+        figures.plot_nees(t, {}, band)
+
+
+# ------------------------------------------------------------------ widget (section 2)
+def test_draw_prediction_draws_the_coarse_dead_reckoning(drive):
+    fig = draw_prediction(drive, w_scale=3.0, every=4, nsigma=2.0)
+    ax_map, ax_err = fig.axes[:2]
+    run = coarse_dead_reckoning(drive, every=4, w_scale=3.0)
+    xy = np.stack(_line(ax_map, "dead reckoning").get_data(), axis=1)
+    assert np.allclose(xy, run.poses[:, :2, 3])
+    assert np.allclose(np.stack(_line(ax_map, "ground truth").get_data(), axis=1),
+                       drive.gt_poses[run.steps, :2, 3])
+    err, sigma = position_error(run.poses, run.gt, run.covs)
+    assert np.allclose(_line(ax_err, "error y").get_ydata(), err[:, 1])
+    band = next(c for c in ax_err.collections if c.get_label() == "error x ±2σ")
+    assert np.isclose(band.get_paths()[0].vertices[:, 1].max(), 2 * sigma[:, 0].max())
+    assert "W = 3 ·" in fig._suptitle.get_text() and "4 samples" in fig._suptitle.get_text()
+    tau = np.median(np.diff(run.t))
+    assert f"τ' = {tau:.2f} s" in fig._suptitle.get_text()
+    # the ellipses grow with the W scale: sqrt(3) times the matched ones
+    e3 = [p for p in ax_map.patches if p.get_width() > 0]
+    fig1 = draw_prediction(drive, w_scale=1.0, every=4, nsigma=2.0)
+    e1 = [p for p in fig1.axes[0].patches if p.get_width() > 0]
+    assert len(e3) == len(e1) == 8
+    assert np.allclose([a.get_width() / b.get_width() for a, b in zip(e3, e1, strict=True)],
+                       np.sqrt(3.0))
+
+
+def test_draw_prediction_needs_ground_truth(drive):
+    import dataclasses
+
+    with pytest.raises(ValueError, match="ground truth"):
+        draw_prediction(dataclasses.replace(drive, gt_poses=None))
+
+
+def test_prediction_explorer_sliders_call_the_drawing(drive):
+    calls = []
+    box = prediction_explorer(drive, w_scale=1.0, every=2,
+                              draw=lambda ds, k, every: calls.append((ds, k, every)))
+    sliders, _out = box.children
+    w_slider, every_slider = sliders.children
+    assert [s.description for s in (w_slider, every_slider)] == ["W scale", "τ' / τ"]
+    assert all(s.continuous_update is False for s in (w_slider, every_slider))
+    assert calls == [(drive, 1.0, 2)]  # drawn once when built
+    w_slider.value = 10.0
+    every_slider.value = 5
+    assert calls[-1] == (drive, 10.0, 5)
+    assert (w_slider.base, w_slider.min, w_slider.max) == (10, -2, 2)  # 0.01 .. 100
+
+
+def test_prediction_explorer_default_drawing_runs(drive):
+    box = prediction_explorer(drive)
+    box.children[0].children[1].value = 3
+    assert plt.get_fignums() == []  # the callback closes its figure

@@ -1,0 +1,207 @@
+"""What lesson 03 draws and records (vislam_lib.lessons.figures section 5, vislam_lib.lessons.widgets section 4):
+the recorded map history is the mapping filter's own state, the ellipses have the sizes of
+the covariances, the widget shows the landmarks of its window coloured by their error."""
+
+import matplotlib.pyplot as plt
+import numpy as np
+import pytest
+
+from vislam_lib.core.errors import InputError
+from vislam_lib.core.lie import exp_so3
+from vislam_lib.core.mapping import map_landmarks
+from vislam_lib.core.metrics import GATE_CHI2_4
+from vislam_lib.data import subsample
+from vislam_lib.data.sim import simulate
+from vislam_lib.lessons import figures, widgets
+
+
+@pytest.fixture(scope="module")
+def drive():
+    return simulate(n_steps=120, seed=21)
+
+
+@pytest.fixture(scope="module")
+def history(drive):
+    return widgets.record_mapping(drive, drive.gt_poses)
+
+
+def _collection(ax, gid="landmark ellipses"):
+    return next(c for c in ax.collections if c.get_gid() == gid)
+
+
+# ------------------------------------------------------------------ record_mapping
+def test_record_mapping_ends_in_the_map_of_map_landmarks(drive, history):
+    res = map_landmarks(drive, drive.gt_poses)
+    ids, means, covs, n_upd = history.state_at(drive.n_steps - 1)
+    assert np.array_equal(ids, np.flatnonzero(res.initialized))
+    assert np.array_equal(means, res.means[ids]) and np.array_equal(covs, res.covs[ids])
+    c = history.counts()
+    assert c == {"initialized": res.n_initialized, "updated": res.used,
+                 "gated": res.rejected_gate, "geometry": res.rejected_geometry}
+    assert sum(c.values()) == drive.n_observations
+    assert n_upd.sum() == res.used
+    # the NIS of the accepted rows are the ones map_landmarks reports, in the same order
+    accepted = history.outcome == widgets.OUTCOMES.index("updated")
+    assert np.allclose(history.nis[accepted], res.nis)
+    assert (history.nis[history.outcome == widgets.OUTCOMES.index("gated")] > GATE_CHI2_4).all()
+
+
+def test_state_at_a_step_is_the_map_of_the_data_up_to_that_step(drive, history):
+    step = 47
+    part = subsample(drive, first=step + 1)
+    res = map_landmarks(part, part.gt_poses)
+    ids, means, covs, _ = history.state_at(step)
+    assert np.array_equal(ids, np.flatnonzero(res.initialized))
+    assert np.allclose(means, res.means[ids], atol=1e-12)
+    assert np.allclose(covs, res.covs[ids], atol=1e-12)
+    with pytest.raises(ValueError, match="step must be in"):
+        history.state_at(drive.n_steps)
+
+
+def test_landmark_ellipses_only_shrink(history):
+    """An EKF update with known poses subtracts K S Kᵀ ⪰ 0: no covariance ever grows, so
+    every ellipse the widget draws shrinks (or stays) from one sighting to the next."""
+    ok = np.isfinite(history.means[:, 0])
+    order = np.lexsort((np.arange(len(ok)), history.landmark))
+    order = order[ok[order]]  # rows after which the landmark exists
+    lm, tr = history.landmark[order], np.trace(history.covs[order], axis1=1, axis2=2)
+    same = lm[1:] == lm[:-1]
+    assert same.sum() > 1000
+    assert (tr[1:][same] <= tr[:-1][same] * (1 + 1e-12)).all()
+    # and shrink a lot: a landmark seen 10 times ends with a far smaller ellipse
+    upd = history.outcome[order] == widgets.OUTCOMES.index("updated")
+    starts = np.r_[True, lm[1:] != lm[:-1]]
+    ratio = []
+    for j in np.unique(lm):
+        rows = np.flatnonzero(lm == j)
+        if upd[rows].sum() >= 9 and starts[rows[0]]:
+            ratio.append(tr[rows[-1]] / tr[rows[0]])
+    assert len(ratio) > 50 and np.median(ratio) < 0.2
+
+
+def test_record_mapping_marks_outliers_as_gated():
+    ds = simulate(n_steps=100, seed=11, outlier_rate=0.05)
+    h = widgets.record_mapping(ds, ds.gt_poses)
+    tried = np.isin(h.outcome, [widgets.OUTCOMES.index(k) for k in ("updated", "gated")])
+    out = ds.gt_outlier & tried
+    assert out.sum() > 100
+    caught = h.counts(out)["gated"] / out.sum()
+    kept = h.counts(~ds.gt_outlier & tried)["updated"] / (~ds.gt_outlier & tried).sum()
+    # a 95% gate keeps at most ~95% of the inliers, fewer when an outlier started a track
+    assert caught > 0.97 and 0.85 < kept < 0.96
+
+
+def test_record_mapping_refuses_bad_poses(drive):
+    with pytest.raises(InputError, match="poses of shape"):
+        widgets.record_mapping(drive, drive.gt_poses[:-1])
+
+
+# ------------------------------------------------------------------ plot: ellipses
+def test_ellipse_axes_of_a_rotated_covariance():
+    R = exp_so3([0.0, 0.0, np.radians(30.0)])
+    C = R @ np.diag([9.0, 1.0, 4.0]) @ R.T
+    w, h, a = figures.ellipse_axes(C[None], nsigma=2.0)
+    assert np.allclose([w[0], h[0]], [12.0, 4.0])
+    assert np.isclose(a[0] % 180, 30.0)
+    with pytest.raises(ValueError, match=r"\(n, 3, 3\)"):
+        figures.ellipse_axes(np.eye(3))
+
+
+def test_draw_landmark_ellipses_sizes_colours_and_highlight(rng):
+    n = 6
+    means = rng.normal(size=(n, 3)) * 10
+    A = rng.normal(size=(n, 3, 3))
+    covs = A @ np.swapaxes(A, 1, 2) + 0.1 * np.eye(3)
+    errors = np.linspace(0.1, 1.2, n)
+    seen = np.array([True, False, False, True, False, False])
+    fig, ax = plt.subplots()
+    drawn = figures.draw_landmark_ellipses(ax, means, covs, errors, nsigma=3.0, vmax=1.0,
+                                        highlight=seen)
+    assert _collection(ax) is drawn.collection and len(drawn.ellipses) == n
+    for e, m, C in zip(drawn.ellipses, means, covs, strict=True):
+        lam = np.linalg.eigvalsh(C[:2, :2])
+        assert np.allclose(e.center, m[:2])
+        assert np.allclose([e.width, e.height], 6.0 * np.sqrt(lam[::-1]))
+    assert np.allclose(drawn.collection.get_array(), errors)
+    assert drawn.collection.get_clim() == (0.0, 1.0)
+    lw = drawn.collection.get_linewidths()
+    assert np.allclose(lw, np.where(seen, 2.4, 0.8))
+    assert np.allclose(_collection(ax, "landmark means").get_offsets(), means[:, :2])
+
+
+def test_plot_landmark_map_draws_only_the_window():
+    means = np.array([[0.0, 0, 0], [5, 5, 1], [30, 0, 2], [np.nan, 0, 0], [-9, 9, 0]])
+    covs = np.tile(np.eye(3) * 0.25, (5, 1, 1))
+    errors = np.array([0.1, 0.2, 0.3, 0.4, 0.5])
+    fig, ax = figures.plot_landmark_map(means, covs, errors, center=(0, 0), half_width=10.0)
+    coll = _collection(ax)
+    assert len(coll.get_paths()) == 3
+    assert np.allclose(coll.get_array(), [0.1, 0.2, 0.5])
+    assert ax.get_xlim() == (-10.0, 10.0) and ax.get_ylim() == (-10.0, 10.0)
+    assert len(fig.axes) == 2  # the map and its colour bar
+
+
+def test_stereo_depth_std_is_the_first_order_spread_of_fb_over_d(rng):
+    f, b, sigma, z = 552.55, 0.6, 1.0, 10.0  # 33 px of disparity: first order holds
+    d = f * b / z + np.sqrt(2) * sigma * rng.standard_normal(200_000)
+    assert np.isclose(np.std(f * b / d), figures.stereo_depth_std(z, f, b, sigma), rtol=0.02)
+
+
+def test_plot_error_vs_depth_lines():
+    depth = np.linspace(2, 50, 500)
+    err = figures.stereo_depth_std(depth, 550.0, 0.6) * 0.5
+    fig, ax = figures.plot_error_vs_depth(depth, err, 550.0, 0.6, bins=5)
+    lines = {line.get_label(): line for line in ax.lines}
+    x, y = lines["σ_z of one stereo pair"].get_data()
+    assert np.allclose(y, x**2 * np.sqrt(2) / (550.0 * 0.6))
+    xb, yb = lines["RMS error per bin"].get_data()
+    assert len(xb) == 5 and (np.diff(yb) > 0).all()
+    assert ax.get_yscale() == "log"
+
+
+# ------------------------------------------------------------------ widget
+def test_draw_map_step_shows_the_window_coloured_by_error(drive, history):
+    step = 60
+    fig = widgets.draw_map_step(history, step, half_width=30.0, nsigma=2.0, vmax=1.5)
+    ax = fig.axes[0]
+    ids, means, covs, _ = history.state_at(step)
+    T = drive.gt_poses[step]
+    center = T[:2, 3] + 15.0 * T[:2, 0] / np.linalg.norm(T[:2, 0])
+    sel = (np.abs(means[:, :2] - center) <= 30.0).all(axis=1)
+    coll = _collection(ax)
+    assert len(coll.get_paths()) == sel.sum() > 20
+    err = np.linalg.norm(means[sel] - drive.gt_landmarks[ids[sel]], axis=1)
+    assert np.allclose(coll.get_array(), err)
+    width, _, _ = figures.ellipse_axes(covs[sel], 2.0)
+    assert f"{sel.sum()} landmarks in view" in ax.get_title()
+    assert f"median 2σ ellipse {np.median(width):.2f} m" in ax.get_title()
+    # the landmarks that this step's observations updated (or started) are drawn thicker
+    a, b = drive.step_starts[step], drive.step_starts[step + 1]
+    used = np.isin(history.outcome[a:b], [widgets.OUTCOMES.index("updated"),
+                                          widgets.OUTCOMES.index("initialized")])
+    seen = np.isin(ids[sel], drive.obs_landmark[a:b][used])
+    assert 10 < seen.sum() < sel.sum()
+    assert np.allclose(coll.get_linewidths(), np.where(seen, 2.4, 0.8))
+
+
+def test_draw_map_step_ellipses_shrink_over_time(history):
+    """The same landmarks, a few steps apart: their median ellipse width goes down."""
+    ids0, _, covs0, _ = history.state_at(20)
+    ids1, _, covs1, _ = history.state_at(40)
+    both = np.intersect1d(ids0, ids1)
+    w0 = figures.ellipse_axes(covs0[np.isin(ids0, both)])[0]
+    w1 = figures.ellipse_axes(covs1[np.isin(ids1, both)])[0]
+    assert len(both) > 50 and np.median(w1) < 0.8 * np.median(w0)
+
+
+def test_map_explorer_sliders_call_the_drawing(history):
+    calls = []
+    box = widgets.map_explorer(history, step=10, half_width=25.0,
+                               draw=lambda h, s, w: calls.append((h, s, w)))
+    (controls, _out) = box.children
+    step, width = controls.children
+    assert not step.continuous_update and not width.continuous_update
+    assert (step.min, step.max) == (0, history.n_steps - 1)
+    assert calls[-1] == (history, 10, 25.0)
+    step.value = 99
+    assert calls[-1] == (history, 99, 25.0)

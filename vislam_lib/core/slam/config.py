@@ -1,0 +1,110 @@
+"""What a run of the joint filter is told (``SlamConfig``) and what it returns (``SlamResult``)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..camera import TriangulationLimits
+from ..errors import InputError
+from ..metrics import GATE_CHI2_4
+from ..predict import motion_noise
+
+__all__ = ["SlamConfig", "SlamResult", "default_noise", "step_noises"]
+
+
+@dataclass(frozen=True)
+class SlamConfig:
+    """Parameters of the joint filter, stated once (the report's erratum 7).
+
+    sigma_px: pixel noise std, ``V = sigma_px² I₄``.
+    sigma_v, sigma_w: velocity noise std per step (m/s, rad/s); ``W = τ² diag(σ_v², σ_ω²)``.
+        None takes the dataset's simulator values (``ds.meta``) or the defaults of
+        ``default_noise``.
+    W: a constant (6, 6) pose noise per step instead (the report's form); overrides sigmas.
+    prior_std: std of the initial pose (position m, rotation rad), ``Σ0 = prior_std² I``.
+    gate: χ² gate of one stereo residual (None: accept all).
+    max_age: steps without an observation after which a landmark is marginalized;
+        None keeps every landmark (the teaching form, cost grows with the map).
+    limits: which stereo observations may initialize a landmark.
+    health_every: every this many steps, also check the whole Σ: symmetric and positive
+        semi-definite (smallest eigenvalue >= -1e-9 of the largest); costs O(N³), so off
+        by default. The cheap checks (finite state, non-negative variances) run every step.
+    gyro_bias: estimate a constant-plus-random-walk gyro bias b (rad/s) in the state
+        (its own block after the pose), ``ω = ω_meas - b`` (lesson 06: what the real 03
+        needs). Its prior std is ``bias_prior_std`` (rad/s) and its random walk
+        ``bias_walk`` (rad/s/√s).
+    invariant: use the right-invariant EKF (Barrau & Bonnabel) instead of the standard
+        one: the error ``X = exp(ξ^) X̂`` lives on SE_{1+K}(3) (pose and landmarks in
+        one group), its propagation Jacobian is the identity and its observation
+        Jacobian does not depend on the estimated rotation, so the unobservable
+        directions stay unobservable in the linearized filter.
+    blas_threads: BLAS threads during the run. The matrices of one step are small
+        (N ≈ 400), where a second thread costs more in synchronisation than it gives:
+        one thread runs the real 03 about 5x faster on a 2-core machine. None: leave as is."""
+
+    sigma_px: float = 1.0
+    sigma_v: float | None = None
+    sigma_w: float | None = None
+    W: np.ndarray | None = None
+    prior_std: float = 1e-3
+    gate: float | None = GATE_CHI2_4
+    max_age: int | None = 5
+    limits: TriangulationLimits = field(default_factory=TriangulationLimits)
+    blas_threads: int | None = 1
+    invariant: bool = False
+    health_every: int | None = None
+    gyro_bias: bool = False
+    bias_prior_std: float = 0.02
+    bias_walk: float = 1e-4
+
+
+@dataclass
+class SlamResult:
+    """Output of a run.
+
+    poses: (T, 4, 4) updated world_T_imu; pose_covs: (T, 6, 6);
+    landmarks: (M, 3) final means (NaN if never initialized), landmark_covs: (M, 3, 3)
+    marginals; initialized: (M,) bool; nis: NIS of every accepted residual;
+    reprojection: post-update pixel error norm of every accepted observation;
+    state_size: (T,) dimension N of the joint state after each step;
+    update_time: (T,) seconds spent in the joint update of each step (0 without one);
+    update_rows: (T,) rows m of that update's H: 3k for k accepted stereo observations
+        (4k when V does not allow the exact 4 -> 3 compression);
+    gyro_bias, gyro_bias_std: (T, 3) the estimated gyro bias and its std (with gyro_bias);
+    stats: counts and timing."""
+
+    poses: np.ndarray
+    pose_covs: np.ndarray
+    landmarks: np.ndarray
+    landmark_covs: np.ndarray
+    initialized: np.ndarray
+    nis: np.ndarray
+    reprojection: np.ndarray
+    state_size: np.ndarray
+    stats: dict
+    update_time: np.ndarray | None = None
+    update_rows: np.ndarray | None = None
+    gyro_bias: np.ndarray | None = None
+    gyro_bias_std: np.ndarray | None = None
+
+
+def default_noise(ds) -> tuple[float, float]:
+    """(σ_v, σ_ω) for a dataset: the simulator's values when known, else 0.1 m/s, 0.01 rad/s."""
+    meta = getattr(ds, "meta", None) or {}
+    return float(meta.get("sigma_v", 0.1)), float(meta.get("sigma_w", 0.01))
+
+
+def step_noises(ds, config: SlamConfig, tau) -> np.ndarray:
+    """(T-1, 6, 6) pose noise W of each prediction: the config's constant W, or
+    ``τ² diag(σ_v², σ_ω²)`` from its sigmas (or the dataset's, see ``default_noise``)."""
+    if config.W is not None:
+        W = np.asarray(config.W, dtype=float)
+        if W.shape != (6, 6):
+            raise InputError(f"SlamConfig.W must be 6x6, got {W.shape}")
+        return np.broadcast_to(W, (len(tau), 6, 6))
+    sv, sw = default_noise(ds)
+    sv = sv if config.sigma_v is None else config.sigma_v
+    sw = sw if config.sigma_w is None else config.sigma_w
+    return motion_noise(sv, sw, tau)
