@@ -1,4 +1,4 @@
-"""The lesson notebooks: their shape (DESIGN §5, nbgrader exercises), that re-executing
+"""The lesson notebooks: their shape (CONTRIBUTING.md §5, nbgrader exercises), that re-executing
 them with the shipped command changes no stored output, and that their exercise tests
 fail on the student version (solutions replaced by ``raise NotImplementedError()``).
 

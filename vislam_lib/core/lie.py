@@ -1,6 +1,6 @@
 """Lie groups SO(3) and SE(3), vectorized over leading axes.
 
-Conventions (DESIGN §1):
+Conventions (CONTRIBUTING.md §1):
 - a twist is ``u = [v; ω]`` (linear first), shape (..., 6);
 - ``hat`` maps R^3 -> so(3) (3x3 skew) and R^6 -> se(3) (4x4);
 - perturbations act on the right, ``T = μ exp(δ^)``.

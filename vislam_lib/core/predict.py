@@ -1,7 +1,7 @@
 """EKF prediction of the IMU pose on SE(3) (the report's part II-A, corrected).
 
 Nominal and perturbation kinematics over one step of length τ with body twist
-``u = [v; ω]`` (DESIGN §1):
+``u = [v; ω]`` (CONTRIBUTING.md §1):
 
     μ⁺ = μ exp(τ u^),   Σ⁺ = F Σ Fᵀ + W,   F = exp(-τ u⋏) = Ad(exp(-τ u^)).
 

@@ -1,4 +1,4 @@
-"""Monte Carlo runs over simulator seeds on both cores (DESIGN §4: NEES over R runs).
+"""Monte Carlo runs over simulator seeds on both cores (CONTRIBUTING.md §4: NEES over R runs).
 
 ``run_monte_carlo(fn, seeds)`` calls ``fn(seed)`` for every seed, in a process pool, and
 stacks the results along a new first axis in the order of ``seeds`` (whatever order the

@@ -1,4 +1,5 @@
-"""Monte Carlo runs that measure accuracy and consistency of the filters (lesson 05, DESIGN §4).
+"""Monte Carlo runs that measure accuracy and consistency of the filters (lesson 05,
+CONTRIBUTING.md §4).
 
 Each ``*_run`` function takes a simulator seed first and returns a dict of fixed-shape
 arrays, so that ``montecarlo.run_monte_carlo(functools.partial(fn, ...), seeds)`` stacks R
