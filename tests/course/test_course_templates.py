@@ -19,7 +19,7 @@ import pytest
 import vislam_lib.course as course
 from vislam_lib.course.nbgrader_layout import _CONFIG_HEADER
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 COURSE = Path(course.__file__).resolve().parent
 TEMPLATES = sorted((COURSE / "templates").glob("*.py"))
 GRADING = COURSE / "grading.py"

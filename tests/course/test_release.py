@@ -1,6 +1,6 @@
 """The student release (``vislam release``) and the nbgrader layout (``vislam nbgrader-source``).
 
-Checked on a miniature fixture tree (tests/fixtures/release/tree: two lessons, two library
+Checked on a miniature fixture tree (tests/course/fixtures/release/tree: two lessons, two library
 exercises, a hidden test, a Markdown answer) and on every real lesson notebook present
 (parametrized, so later lessons are included automatically): no solution line leaks, each
 exercise's tests fail on its stub and pass on its solution, each student notebook runs up
@@ -24,26 +24,29 @@ import nbformat
 import pytest
 from nbformat.v4 import new_code_cell, new_markdown_cell, new_notebook
 
+import vislam_lib.course
 from vislam_lib.cli import main
-from vislam_lib.exercise import grade_cells, run_notebook, solution_cells
-from vislam_lib.release import (
+from vislam_lib.course import (
     CODE_STUB,
     TEXT_STUB,
     ReleaseError,
     SourceTree,
     check_nbgrader_metadata,
     find_leaks,
+    grade_cells,
     library_exercises,
     metadata_problems,
     nbgrader_source,
     notebook_text,
     read_notebook,
     release,
+    run_notebook,
+    solution_cells,
     stub_module,
     student_notebook,
 )
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 FIXTURE = Path(__file__).resolve().parent / "fixtures" / "release" / "tree"
 REAL_NOTEBOOKS = sorted((ROOT / "notebooks").glob("*.ipynb"))
 REAL = [pytest.param(p, id=p.stem) for p in REAL_NOTEBOOKS] or [
@@ -340,6 +343,15 @@ def test_release_tree_layout_and_data(fx_release):
     pyproject = (fx_release / "pyproject.toml").read_text()
     assert '"numpy>=1.24"' in pyproject and '"pytest>=7.4"' in pyproject
     assert 'testpaths = ["tests"]' in pyproject
+    shipped = Path(vislam_lib.course.__file__).parent  # the tests/ files are shipped verbatim
+    for rel, src in [("tests/conftest.py", "templates/student_conftest.py"),
+                     ("tests/test_exercises.py", "templates/student_tests.py"),
+                     ("tests/grading.py", "grading.py")]:
+        assert (fx_release / rel).read_bytes() == (shipped / src).read_bytes(), rel
+
+
+def test_the_default_source_is_this_repository():
+    assert SourceTree.scan().root == ROOT
 
 
 def test_student_readme_lists_exercises_by_lesson_with_points(fx_release):
@@ -412,7 +424,7 @@ def test_no_solution_line_of_the_real_series_is_released(real_release):
     # independently of secret_lines for the notebooks (nbgrader's substring rule): every
     # line inside a region, line by line, unless the same line is also public (outside
     # every region) somewhere in the source. Library regions are comments (tokenize), so
-    # release.py's own marker strings are no regions: those use the library parser.
+    # the course tooling's own marker strings are no regions: those use the library parser.
     inside, public = set(), set()
     for p in tree.library:
         if p.suffix == ".py":
@@ -622,14 +634,29 @@ def test_nbgrader_source_layout(fx_tree, tmp_path):
         assert (a / "vislam_lib" / "lin.py").read_text() == \
             (fx_tree / "vislam_lib" / "lin.py").read_text()  # the instructor's library
         assert (a / "data" / "points.csv").is_file() and not (a / "data" / "cache.npz").exists()
-    config = (course / "nbgrader_config.py").read_text()
-    assert '"01_basics": ["vislam_lib/lin.py"]' in config
-    assert "post_convert_hook" in config
+    assert (course / "nbgrader_config.py").read_bytes() == (
+        Path(vislam_lib.course.__file__).parent / "templates" / "nbgrader_config.py").read_bytes()
+    c = nbgrader_config(course)
+    assert c.Autograde.exclude_overwriting == {"01_basics": ["vislam_lib/lin.py"],
+                                               "02_uses": ["vislam_lib/lin.py"]}
+    assert c.CourseDirectory.root == str(course.resolve())
+    assert callable(c.GenerateAssignment.post_convert_hook)
     with pytest.raises(ReleaseError, match="exists"):
         nbgrader_source(course, fx_tree, assignment="01_basics")
     assert nbgrader_source(course, fx_tree, assignment="01_basics", force=True) == ["01_basics"]
     with pytest.raises(ReleaseError, match="no such lesson"):
         nbgrader_source(course, fx_tree, assignment="07_nope", force=True)
+
+
+def nbgrader_config(course):
+    """The traitlets Config that ``course/nbgrader_config.py`` builds when nbgrader loads it."""
+    from traitlets.config import Config
+
+    c = Config()
+    path = course / "nbgrader_config.py"
+    exec(compile(path.read_text(), str(path), "exec"),
+         {"get_config": lambda: c, "__file__": str(path), "__name__": "nbgrader_config"})
+    return c
 
 
 def nbgrader(course, *args):

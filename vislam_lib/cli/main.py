@@ -1,0 +1,341 @@
+"""The ``vislam`` command line (also ``python -m vislam_lib``).
+
+Each subcommand is one ``_cmd_*`` function and one ``_add_*`` parser builder; errors in
+the user's input are printed as one line and exit with status 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+__all__ = ["main"]
+
+
+def _add_execute(sub) -> None:
+    p = sub.add_parser("execute", help="re-execute lesson notebooks and store their outputs")
+    p.add_argument("notebooks", nargs="+", help="paths of .ipynb files, executed in place")
+    p.add_argument("--timeout", type=int, default=900, help="per-cell timeout in seconds")
+    p.set_defaults(func=_cmd_execute)
+
+
+def _cmd_execute(args) -> int:
+    from ..course.execute import execute_notebook
+
+    for nb in args.notebooks:
+        print(f"executing {nb}", flush=True)
+        execute_notebook(nb, timeout=args.timeout)
+    return 0
+
+
+_BUILDERS = [_add_execute]
+
+
+def _add_run(sub) -> None:
+    p = sub.add_parser(
+        "run", help="run SLAM (or mapping, or dead reckoning) on a data file: the main job",
+        description="Run the joint EKF (default), landmark mapping or dead reckoning on a course "
+        ".npz file, or on the short lesson dataset when no file is given. Writes "
+        "summary.json, trajectory.tum, trajectory.kitti, map.npz and a PNG figure into --out.")
+    p.add_argument("data", nargs="?", default=None,
+                   help="a course .npz file (default: the short lesson dataset, made on first use)")
+    p.add_argument("--mode", choices=["slam", "mapping", "dead-reckoning"], default="slam")
+    p.add_argument("--out", default="out", help="output folder (default: out)")
+    p.add_argument("--poses", choices=["dead-reckoning", "ground-truth"], default="dead-reckoning",
+                   help="poses for --mode mapping (ground-truth needs a file with ground truth)")
+    p.add_argument("--extrinsic", choices=["auto", "raw", "flip"], default="auto",
+                   help="imu_T_cam as stored, flipped, or whichever is consistent (default)")
+    p.add_argument("--sigma-px", type=float, default=None,
+                   help="pixel noise std (default: the file's simulator value, else 2 px on real "
+                   "data)")
+    p.add_argument("--sigma-v", type=float, default=None, help="velocity noise std, m/s")
+    p.add_argument("--sigma-w", type=float, default=None, help="angular rate noise std, rad/s")
+    p.add_argument("--max-age", type=int, default=5,
+                   help="steps without a sighting before a landmark is marginalized (default 5)")
+    p.add_argument("--keep-all", action="store_true", help="never marginalize (teaching form)")
+    p.add_argument("--invariant", action="store_true", help="the right-invariant EKF")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_run)
+
+
+def _cmd_run(args) -> int:
+    from ..core.slam import SlamConfig
+    from ..data import load
+    from ..data.lesson_sets import load_lesson
+    from .run_job import run
+
+    ds = load_lesson("short") if args.data is None else load(args.data, extrinsic=args.extrinsic)
+    sigma_px = args.sigma_px
+    if sigma_px is None:
+        sigma_px = float(ds.meta.get("sigma_px", 2.0))
+    config = SlamConfig(sigma_px=sigma_px, sigma_v=args.sigma_v, sigma_w=args.sigma_w,
+                        max_age=None if args.keep_all else args.max_age,
+                        invariant=args.invariant)
+    progress = None
+    if not args.no_progress and args.mode == "slam":
+        from functools import partial
+
+        from tqdm import tqdm
+
+        progress = partial(tqdm, desc=f"{args.mode} {ds.name}", unit="step", mininterval=0.5)
+    summary = run(ds, args.mode, args.out, config=config, poses=args.poses, progress=progress)
+    keys = ["mode", "steps", "landmarks", "runtime_s", "realtime_factor", "ate_m",
+            "ate_dead_reckoning_m", "rpe_m", "map_rmse_m", "mean_nees", "mean_nis",
+            "gate_accept_share", "altitude_range_m", "median_reprojection_px"]
+    print(", ".join(f"{k} {summary[k]}" for k in keys if k in summary))
+    print(f"wrote {args.out}/summary.json, trajectory.tum, trajectory.kitti and the figure")
+    return 0
+
+
+_BUILDERS.append(_add_run)
+
+
+def _add_evaluate(sub) -> None:
+    p = sub.add_parser(
+        "evaluate", help="ATE, RPE and KITTI segment errors of a trajectory file against another",
+        description="Compare an estimated trajectory with ground truth (TUM or KITTI files). "
+        "TUM poses are matched by time stamp (nearest within --t-max-diff, as evo), KITTI "
+        "poses by index. RPE and the KITTI segments see the Sim(3) scale with --align sim3.")
+    p.add_argument("est", help="estimated trajectory (.tum/.txt: TUM, .kitti: KITTI)")
+    p.add_argument("gt", help="ground-truth trajectory, same conventions")
+    p.add_argument("--format", choices=["tum", "kitti"], default=None,
+                   help="format of both files (default: from the extensions)")
+    p.add_argument("--align", choices=["se3", "sim3", "none"], default="se3",
+                   help="Umeyama alignment before the ATE (default se3, as evo_ape -a)")
+    p.add_argument("--delta", type=float, default=1, help="RPE gap (default 1)")
+    p.add_argument("--delta-unit", choices=["frames", "meters"], default="frames",
+                   help="unit of --delta (default frames)")
+    p.add_argument("--t-max-diff", type=float, default=0.01,
+                   help="largest time difference (s) of two associated TUM poses (default 0.01)")
+    p.add_argument("--json", action="store_true", help="print the numbers as JSON")
+    p.set_defaults(func=_cmd_evaluate)
+
+
+def _cmd_evaluate(args) -> int:
+    import json
+
+    from ..core.metrics import evaluate
+    from ..data.trajio import detect_format, read_trajectory
+
+    fmts = [detect_format(path, args.format) for path in (args.est, args.gt)]
+    est, gt = read_trajectory(args.est, fmts[0]), read_trajectory(args.gt, fmts[1])
+    by_time = fmts == ["tum", "tum"]
+    delta = int(args.delta) if args.delta_unit == "frames" else args.delta
+    if args.delta_unit == "frames" and args.delta != delta:
+        raise ValueError(f"--delta must be a whole number of frames, got {args.delta}")
+    ev = evaluate(est.poses, gt.poses, est.times if by_time else None,
+                  gt.times if by_time else None, align=args.align, delta=delta,
+                  delta_unit=args.delta_unit, t_max_diff=args.t_max_diff)
+    if args.json:
+        print(json.dumps(ev.as_dict() | {"est": args.est, "gt": args.gt}, indent=2))
+        return 0
+    a, r, k = ev.ate, ev.rpe, ev.kitti
+    print(f"est {args.est}: {ev.n_est} poses; gt {args.gt}: {ev.n_gt} poses; "
+          f"{a.errors.size} matched by {ev.matched_by}")
+    print(f"ATE ({a.align}{f', scale {a.s:.6g}' if a.align == 'sim3' else ''}): "
+          f"rmse {a.rmse:.6g} m  mean {a.mean:.6g}  median {a.median:.6g}  max {a.max:.6g}")
+    unit = "frames" if r.unit == "frames" else "m"
+    print(f"RPE (delta {r.delta} {unit}, {r.pairs.shape[0]} pairs): "
+          f"trans rmse {r.trans.rmse:.6g} m  mean {r.trans.mean:.6g}  max {r.trans.max:.6g}; "
+          f"rot rmse {r.rot.rmse:.6g} deg  mean {r.rot.mean:.6g}  max {r.rot.max:.6g}")
+    if k.n_segments:
+        print(f"KITTI segments ({k.n_segments} of 100..800 m): t_err {k.t_err_pct:.6g} %  "
+              f"r_err {k.r_err_deg_per_m:.6g} deg/m")
+    else:
+        print("KITTI segments: none (the drive is shorter than 100 m)")
+    return 0
+
+
+_BUILDERS.append(_add_evaluate)
+
+
+def _add_check(sub) -> None:
+    p = sub.add_parser(
+        "check", help="which extrinsic makes a data file self-consistent",
+        description="Load a course .npz file (any year's key names), validate it, and compare "
+        "three readings of its imu_T_cam (as stored; diag(1,-1,-1,1) @ imu_T_cam; "
+        "imu_T_cam @ diag(1,-1,-1,1)) by the median frame-to-frame stereo reprojection error "
+        "with the IMU twist. A malformed file gives a one-line error and exit status 2.")
+    p.add_argument("file", help="the .npz data file")
+    p.add_argument("--json", action="store_true", help="print the result as JSON")
+    p.set_defaults(func=_cmd_check)
+
+
+def _cmd_check(args) -> int:
+    import json
+
+    from ..data import EXTRINSIC_CANDIDATES, check_extrinsic, load
+
+    ds = load(args.file, extrinsic="raw", quiet=True)
+    res = check_extrinsic(ds)
+    if args.json:
+        print(json.dumps(dict(res, file=str(args.file), description=EXTRINSIC_CANDIDATES),
+                         indent=2))
+        return 0
+    print(ds.summary())
+    print(f"frame-to-frame stereo reprojection error with the IMU twist "
+          f"(median over {res['n_pairs']} pairs):")
+    for name, what in EXTRINSIC_CANDIDATES.items():
+        mark = "   <- chosen" if name == res["choice"] else ""
+        print(f"  {name:<12s}{res['medians'][name]:8.2f} px   {what}{mark}")
+    return 0
+
+
+_BUILDERS.append(_add_check)
+
+
+def _add_simulate(sub) -> None:
+    from ..data.sim import DEFAULT_SIGMA_PX, DEFAULT_SIGMA_V, DEFAULT_SIGMA_W, SCENARIOS
+
+    p = sub.add_parser(
+        "simulate", help="simulate a stereo-inertial drive with ground truth (.npz)",
+        description="Write a course-format .npz with ground truth (gt_poses, gt_landmarks, "
+        "gt_outlier, meta_json). The motion is a built-in scenario, or comes from a pose file "
+        "(KITTI: 12 numbers a line; TUM: t x y z qx qy qz qw); the same arguments give the "
+        "same file, bit for bit.")
+    p.add_argument("--scenario", choices=SCENARIOS, default="urban")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--steps", type=int, default=None,
+                   help="number of steps (default 1000; with --trajectory: all poses)")
+    p.add_argument("--out", required=True, help="output .npz file")
+    p.add_argument("--trajectory", help="take the ground-truth motion from this pose file")
+    p.add_argument("--format", choices=["kitti", "tum"], default=None,
+                   help="format of --trajectory (default: from its extension)")
+    p.add_argument("--trajectory-frame", choices=["imu", "camera"], default="imu",
+                   help="poses of --trajectory are of an IMU-like body (x forward, z up; "
+                   "default) or of an optical frame (z forward, y down: KITTI odometry "
+                   "poses/XX.txt), re-expressed in the IMU convention")
+    p.add_argument("--dt", type=float, default=0.1,
+                   help="time step (s) for KITTI pose files, which have no time stamps")
+    p.add_argument("--sigma-px", type=float, default=DEFAULT_SIGMA_PX)
+    p.add_argument("--sigma-v", type=float, default=DEFAULT_SIGMA_V, help="m/s")
+    p.add_argument("--sigma-w", type=float, default=DEFAULT_SIGMA_W, help="rad/s")
+    p.add_argument("--outlier-rate", type=float, default=0.0)
+    p.add_argument("--flip-extrinsic", action="store_true",
+                   help="store diag(1,-1,-1,1) @ imu_T_cam, as the course's real 03 does")
+    p.add_argument("--gyro-bias", type=float, nargs=3, default=(0.0, 0.0, 0.0),
+                   metavar=("WX", "WY", "WZ"), help="fault: rad/s added to the measured ω")
+    p.add_argument("--omega-rotation", type=float, nargs=3, default=(0.0, 0.0, 0.0),
+                   metavar=("RX", "RY", "RZ"),
+                   help="fault: ω reported in a frame rotated by exp(r^) from v's")
+    p.add_argument("--velocity-scale", type=float, default=1.0, help="fault: v_meas = s v")
+    p.add_argument("--time-offset", type=float, default=0.0,
+                   help="fault: velocities sampled at t + offset (s)")
+    p.set_defaults(func=_cmd_simulate)
+
+
+def _cmd_simulate(args) -> int:
+    import time
+
+    from ..data import save
+    from ..data.sim import Faults, camera_to_imu_poses, simulate
+
+    faults = Faults(gyro_bias=tuple(args.gyro_bias), omega_rotation=tuple(args.omega_rotation),
+                    velocity_scale=args.velocity_scale, time_offset=args.time_offset)
+    trajectory = times = None
+    if args.trajectory:
+        import numpy as np
+
+        from ..data.trajio import detect_format, read_trajectory
+
+        fmt = detect_format(args.trajectory, args.format)
+        traj = read_trajectory(args.trajectory, fmt)
+        trajectory = traj.poses
+        times = traj.times if fmt == "tum" else 1.5e9 + args.dt * np.arange(len(trajectory))
+        if args.trajectory_frame == "camera":
+            trajectory = camera_to_imu_poses(trajectory)
+    t0 = time.perf_counter()
+    ds = simulate(scenario=args.scenario, seed=args.seed,
+                  n_steps=args.steps if args.steps or args.trajectory else 1000,
+                  sigma_px=args.sigma_px, sigma_v=args.sigma_v, sigma_w=args.sigma_w,
+                  outlier_rate=args.outlier_rate, flip_extrinsic=args.flip_extrinsic,
+                  faults=faults, trajectory=trajectory, time_stamps=times)
+    save(args.out, ds)
+    print(f"{args.out}: {ds.summary()}; took {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
+_BUILDERS.append(_add_simulate)
+
+
+def _add_release(sub) -> None:
+    p = sub.add_parser(
+        "release", help="write the student version of the series (solutions removed)",
+        description="Write the student version of the whole series to DIR: notebooks with "
+        "nbgrader solution regions replaced by '# YOUR CODE HERE' / 'raise "
+        "NotImplementedError()', hidden tests removed, outputs cleared; library exercise "
+        "functions stubbed with a message naming the exercise; data/, a README listing the "
+        "exercises with their points, and a pytest autograder. Refuses a notebook whose "
+        "exercise or test cells lack nbgrader metadata.")
+    p.add_argument("--out", required=True, help="output folder (new or empty)")
+    p.add_argument("--source", default=None,
+                   help="project root (default: the repository vislam_lib lives in)")
+    p.add_argument("--force", action="store_true", help="replace a previous release in --out")
+    p.set_defaults(func=_cmd_release)
+
+
+def _cmd_release(args) -> int:
+    from ..course import release
+
+    s = release(args.out, args.source, force=args.force)
+    n_ex = sum(len(ls.exercises) for ls in s.lessons) + len(s.library)
+    print(f"{s.out}: {len(s.lessons)} notebooks, {n_ex} exercises "
+          f"({len(s.library)} in the library), {s.points:g} points, {len(s.files)} files")
+    return 0
+
+
+_BUILDERS.append(_add_release)
+
+
+def _add_nbgrader_source(sub) -> None:
+    p = sub.add_parser(
+        "nbgrader-source", help="lay the lessons out as nbgrader source/<assignment>/ folders",
+        description="Write DIR/source/<lesson>/<lesson>.ipynb for every lesson (one nbgrader "
+        "assignment each) with the library and data next to it, and DIR/nbgrader_config.py. "
+        "Then, in DIR: nbgrader generate_assignment <lesson>; nbgrader autograde <lesson>.")
+    p.add_argument("--out", required=True, help="nbgrader course folder")
+    p.add_argument("--assignment", default=None, help="only this lesson (e.g. 01_lie_algebra)")
+    p.add_argument("--source", default=None,
+                   help="project root (default: the repository vislam_lib lives in)")
+    p.add_argument("--force", action="store_true",
+                   help="replace existing source/<lesson>/ folders and the vislam config")
+    p.set_defaults(func=_cmd_nbgrader_source)
+
+
+def _cmd_nbgrader_source(args) -> int:
+    from ..course import nbgrader_source
+
+    names = nbgrader_source(args.out, args.source, assignment=args.assignment,
+                            force=args.force)
+    print(f"{args.out}: nbgrader source for {', '.join(names) or 'no lessons'}; next: "
+          f"cd {args.out} && nbgrader generate_assignment {names[0] if names else 'LESSON'}")
+    return 0
+
+
+_BUILDERS.append(_add_nbgrader_source)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="vislam", description="Visual-inertial SLAM with an EKF on SE(3): lessons and tools."
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+    for add in _BUILDERS:
+        add(sub)
+    return parser
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except ValueError as err:  # DataError, LieShapeError, ...: the user's input is wrong
+        print(f"vislam {args.command}: error: {err}", file=sys.stderr)
+        return 2
+    except FileNotFoundError as err:
+        print(f"vislam {args.command}: error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,128 @@
+"""The leak check: no solution line of the source may appear in a release.
+
+A release (:func:`vislam_lib.course.student_release.release`) runs :func:`find_leaks` on
+every tree it writes and keeps nothing if a line leaked (``CONTRIBUTING.md`` §9).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from .markers import (
+    _BEGIN_HIDDEN,
+    _BEGIN_MARK,
+    _BEGIN_SOLUTION,
+    _END_HIDDEN,
+    _END_MARK,
+    _END_SOLUTION,
+    CODE_STUB,
+    TEXT_STUB,
+    library_exercises,
+)
+from .notebooks import read_notebook
+from .student_files import student_tests
+from .tree import SourceTree, _walk
+
+__all__ = ["secret_lines", "find_leaks"]
+
+
+def _region_split(text: str, begin: str, end: str) -> tuple[list[str], list[str]]:
+    inside, outside, state = [], [], False
+    for line in text.split("\n"):
+        if begin in line:
+            state = True
+        elif end in line:
+            state = False
+        elif state:
+            inside.append(line)
+        else:
+            outside.append(line)
+    return inside, outside
+
+
+def _template_lines() -> set[str]:
+    """Lines every release holds: the stubs and the files of the student's tests/."""
+    lines = set(CODE_STUB.split("\n")) | set(TEXT_STUB.split("\n"))
+    for text in student_tests().values():
+        lines |= {ln.strip() for ln in text.split("\n")}
+    return {ln.strip() for ln in lines}
+
+
+_QUOTE_MIN = 20  # non-space characters of a library solution line a lesson must not quote
+
+
+def secret_lines(tree: SourceTree) -> dict[str, str]:
+    """Stripped solution lines of the source -> where they are. A release must contain
+    none of them.
+
+    A line inside a notebook's solution / hidden-test / mark-scheme region is secret
+    unless it also occurs outside every region (in a notebook, the library or the
+    release's templates). A line inside a library exercise region is secret unless it
+    occurs in library code outside the regions: a lesson that quotes it verbatim (at least
+    20 non-space characters) would hand out the solution, and is reported.
+    """
+    lib_secret: dict[str, str] = {}
+    nb_secret: dict[str, str] = {}
+    public_lib: set[str] = set(_template_lines())
+    public_nb: set[str] = set()
+    for p in tree.library:
+        if p.suffix != ".py":
+            continue
+        rel, text = tree.rel(p), p.read_text(encoding="utf-8")
+        inside: set[int] = set()
+        markers: set[int] = set()
+        for ex in library_exercises(text, rel):
+            inside |= set(range(ex.line + 1, ex.end_line))
+            markers |= {ex.line, ex.end_line}
+        for n, ln in enumerate(text.split("\n"), 1):
+            if n in inside and ln.strip():
+                lib_secret.setdefault(ln.strip(), f"{rel}, line {n}")
+            elif n not in markers:
+                public_lib.add(ln.strip())
+    for p in tree.notebooks:
+        for i, cell in enumerate(read_notebook(p).cells):
+            rest = cell.source
+            for begin, end in ((_BEGIN_SOLUTION, _END_SOLUTION), (_BEGIN_HIDDEN, _END_HIDDEN),
+                               (_BEGIN_MARK, _END_MARK)):
+                inside_lines, outside = _region_split(rest, begin, end)
+                for ln in inside_lines:
+                    if ln.strip():
+                        nb_secret.setdefault(ln.strip(), f"{tree.rel(p)} cell {i + 1}")
+                rest = "\n".join(outside)
+            public_nb |= {ln.strip() for ln in rest.split("\n")}
+    secret = {k: v for k, v in nb_secret.items() if k not in public_lib and k not in public_nb}
+    for k, v in lib_secret.items():
+        if k not in public_lib and (k not in public_nb or len("".join(k.split())) >= _QUOTE_MIN):
+            secret.setdefault(k, v)
+    return secret
+
+
+def find_leaks(tree: SourceTree, out) -> list[str]:
+    """Lines of the release tree at ``out`` that are secret lines of ``tree`` (checked
+    line by line in every notebook cell and output, and every text file)."""
+    secret = secret_lines(tree)
+    leaks = []
+    for p in _walk(Path(out)):
+        rel = p.relative_to(out).as_posix()
+        try:
+            text = p.read_text(encoding="utf-8")
+        except UnicodeDecodeError:
+            continue
+        if p.suffix == ".ipynb":
+            nb = json.loads(text)
+            chunks = []
+            for i, cell in enumerate(nb.get("cells", [])):
+                src = cell.get("source", "")
+                chunks.append((f"{rel} cell {i + 1}", "".join(src) if isinstance(src, list)
+                               else src))
+                for o in cell.get("outputs", []):
+                    chunks.append((f"{rel} cell {i + 1} output", json.dumps(o)))
+        else:
+            chunks = [(rel, text)]
+        for where, chunk in chunks:
+            for n, ln in enumerate(chunk.split("\n"), 1):
+                if ln.strip() in secret:
+                    leaks.append(f"{where}, line {n}: {ln.strip()!r} "
+                                 f"(a solution line of {secret[ln.strip()]})")
+    return leaks

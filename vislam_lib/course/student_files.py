@@ -1,0 +1,207 @@
+"""The files of the student tree that the release writes rather than copies: the README
+(the exercises by lesson, with their points), pyproject.toml, and the autograder under
+``tests/`` (real files in ``templates/`` and :mod:`vislam_lib.course.grading`, shipped
+verbatim; see ``CONTRIBUTING.md`` §9).
+"""
+
+from __future__ import annotations
+
+import json
+import re
+from importlib import resources
+from pathlib import Path
+
+from .model import (
+    LessonNotebook,
+    LibraryExercise,
+    NotebookExercise,
+    ReleaseError,
+    _fmt_points,
+    _md_cell,
+)
+
+__all__ = ["template_text", "student_tests"]
+
+_PACKAGE = __package__  # vislam_lib.course
+
+
+def template_text(name: str) -> str:
+    """The text of ``templates/<name>`` of this package (not of the tree being released)."""
+    return (resources.files(_PACKAGE) / "templates" / name).read_text(encoding="utf-8")
+
+
+def _runner_text() -> str:
+    """The autograder runner shipped as the student tree's tests/grading.py: the source
+    of :mod:`vislam_lib.course.grading` of this package (not of the tree being released)."""
+    return (resources.files(_PACKAGE) / "grading.py").read_text(encoding="utf-8")
+
+
+def student_tests() -> dict[str, str]:
+    """The student tree's ``tests/`` folder: relative path -> text."""
+    return {
+        "tests/conftest.py": template_text("student_conftest.py"),
+        "tests/test_exercises.py": template_text("student_tests.py"),
+        "tests/grading.py": _runner_text(),
+    }
+
+
+_DEFAULT_DEPS = ["numpy", "scipy", "matplotlib", "ipywidgets", "jupyterlab", "ipykernel",
+                 "nbformat", "nbclient", "tqdm"]
+
+
+def _source_project(root: Path) -> dict:
+    path = root / "pyproject.toml"
+    if not path.is_file():
+        return {}
+    try:
+        import tomllib
+    except ImportError:  # Python 3.10
+        try:
+            import tomli as tomllib
+        except ImportError:
+            return {}
+    try:
+        return tomllib.loads(path.read_text(encoding="utf-8")).get("project", {})
+    except (tomllib.TOMLDecodeError, UnicodeDecodeError) as err:
+        raise ReleaseError(f"{path}: cannot read it ({err})") from err
+
+
+def _student_pyproject(root: Path) -> str:
+    project = _source_project(root)
+    deps = list(project.get("dependencies") or _DEFAULT_DEPS)
+    names = {re.split(r"[<>=!~;\[ ]", d, maxsplit=1)[0].lower() for d in deps}
+    for extra in ("nbformat", "nbclient", "ipykernel", "pytest>=7.4"):
+        if re.split(r"[<>=]", extra)[0] not in names:
+            deps.append(extra)
+    dep_lines = "".join(f"    {json.dumps(d)},\n" for d in deps)
+    requires = json.dumps(project.get("requires-python", ">=3.10"))
+    version = json.dumps(project.get("version", "0.1.0"))
+    return (
+        '[build-system]\nrequires = ["setuptools>=64"]\nbuild-backend = "setuptools.build_meta"\n\n'
+        '[project]\nname = "vislam-student"\n'
+        f"version = {version}\n"
+        'description = "Student version of the vislam lesson series (exercises to do)"\n'
+        f"requires-python = {requires}\n"
+        f"dependencies = [\n{dep_lines}]\n\n"
+        '[project.scripts]\nvislam = "vislam_lib.cli:main"\n\n'
+        '[tool.setuptools.packages.find]\ninclude = ["vislam_lib*"]\n\n'
+        '[tool.setuptools.package-data]\n"vislam_lib.course" = ["templates/*.py"]\n\n'
+        "[tool.pytest.ini_options]\n"
+        'testpaths = ["tests"]\n'
+        'addopts = "-p no:cacheprovider -rf"\n'
+        'filterwarnings = ["ignore::DeprecationWarning:jupyter_client.*"]\n'
+    )
+
+
+def _student_readme(lessons: list[LessonNotebook], lib: list[LibraryExercise],
+                    notebooks: dict[int, str], has_data_readme: bool) -> str:
+    total = sum(ls.points for ls in lessons)
+    n_ex = sum(len(ls.exercises) for ls in lessons) + len(lib)
+    out = [
+        "# vislam — student version",
+        "",
+        "Visual-inertial SLAM with an EKF on SE(3), as a series of Jupyter lessons. In this",
+        "version the solutions are removed: each exercise says `# YOUR CODE HERE` (or",
+        "`YOUR ANSWER HERE`), and some library functions in `vislam_lib/` are stubs that you",
+        "implement. The tests that grade your work are the lessons' test cells.",
+        "",
+        "## Set up",
+        "",
+        "```bash",
+        "python3 -m venv .venv && . .venv/bin/activate && pip install -e .",
+        "jupyter lab notebooks/",
+        "```",
+        "",
+        "## What to implement, in order",
+        "",
+        f"{n_ex} exercises, {_fmt_points(total)} points. Work through the lessons in order; in",
+        "each lesson, implement its library functions first (later cells and lessons call",
+        "them), then fill the notebook's exercise cells from top to bottom.",
+        "",
+        "A library function you have not implemented raises `NotImplementedError` with a",
+        "message that names the exercise, the file and what to implement. A lesson that calls",
+        "it (this one or a later one) stops at that call with that message: finish the",
+        "exercise and run the lesson again.",
+        "",
+    ]
+    orphans = [ex for ex in lib if ex.lesson not in {ls.number for ls in lessons}]
+    for ls in lessons:
+        if not ls.exercises and not ls.tests and not ls.library:
+            continue
+        out += [f"### {ls.title} — `{ls.notebook}` ({_fmt_points(ls.points)} points)", ""]
+        if ls.library:
+            out += ["Library functions to implement:", "",
+                    "| exercise | function | what to implement | tested by |",
+                    "|---|---|---|---|"]
+            for ex in sorted(ls.library, key=lambda e: _natural(e.ident)):
+                short = ex.function.split(".")[-1]
+                tests = [t for t in ls.tests if re.search(rf"\b{re.escape(short)}\b", t.source)]
+                tested = ", ".join(f"`{t.ident}` ({_fmt_points(t.points)})" for t in tests)
+                out.append(f"| {ex.ident} | `{ex.path}`: `{ex.function}` | "
+                           f"{_md_cell(ex.hint)} | {tested or '—'} |")
+            out.append("")
+        if ls.exercises:
+            out += ["Notebook exercises:", "",
+                    "| cell | exercise | what to do | tested by (points) |", "|---|---|---|---|"]
+            lib_names = [ex.function.split(".")[-1] for ex in ls.library]
+            for ex in ls.exercises:
+                defined = _defined_names(ls, ex)
+                tests = [t for t in ls.tests if t.exercise == ex.ident and t.cell != ex.cell
+                         and (_mentions(t.source, defined) or not _mentions(t.source, lib_names))]
+                if ex.graded:
+                    tests = [t for t in ls.tests if t.cell == ex.cell] + tests
+                here = "graded by hand" if ex.cell_type == "markdown" else "this cell"
+                tested = ", ".join(
+                    (here if t.cell == ex.cell else f"`{t.ident}`")
+                    + f" ({_fmt_points(t.points)})" for t in tests)
+                kind = "answer" if ex.cell_type == "markdown" else "code"
+                out.append(f"| {ex.cell + 1} | `{ex.ident}` ({kind}) | {ex.title or '—'} | "
+                           f"{tested or '—'} |")
+            out.append("")
+    if orphans:
+        out += ["### Library exercises of lessons without a notebook here", "",
+                "| exercise | function | what to implement |", "|---|---|---|"]
+        for ex in sorted(orphans, key=lambda e: _natural(e.ident)):
+            out.append(f"| {ex.ident} | `{ex.path}`: `{ex.function}` | {_md_cell(ex.hint)} |")
+        out.append("")
+    out += [
+        "## Check your work",
+        "",
+        "```bash",
+        "pytest                        # every lesson's test cells, one test each",
+        "pytest -k 01                  # one lesson (any part of the notebook name)",
+        "```",
+        "",
+        "Each test is one graded test cell, named `<notebook>::<grade_id>`. Before you start,",
+        "every test fails; a failure message names the test, its points, the exercise cell",
+        "or library function to complete, and the first earlier error in the notebook. When",
+        "all your exercises are done, `pytest` passes. Your instructor grades with more",
+        "(hidden) tests, so also check your results against the lesson's text.",
+        "",
+        "## Layout",
+        "",
+        "| path | what |",
+        "|---|---|",
+        "| `notebooks/` | the lessons (no outputs: run them) |",
+        "| `vislam_lib/` | the library; the exercise functions are stubs |",
+        "| `tests/test_exercises.py` | the autograder (runs the lessons' test cells with "
+        "`tests/grading.py`) |",
+        "| `data/` | the lesson datasets" + (" (see `data/README.md`)" if has_data_readme else "")
+        + "; generated files are made on first use |",
+        "",
+    ]
+    return "\n".join(out)
+
+
+def _mentions(source: str, names) -> bool:
+    return any(re.search(rf"\b{re.escape(n)}\b", source) for n in names)
+
+
+def _defined_names(lesson: LessonNotebook, ex: NotebookExercise) -> list[str]:
+    """Names a solution cell defines (``def f``, ``class C``, ``x =`` at its top level)."""
+    found = re.findall(r"^(?:def|class)\s+(\w+)|^(\w+)\s*=", ex.source, flags=re.M)
+    return [a or b for a, b in found]
+
+
+def _natural(s: str):
+    return [int(t) if t.isdigit() else t for t in re.split(r"(\d+)", s)]
