@@ -34,8 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vislam_lib.cli import run_job
-from vislam_lib.core.metrics import altitude_ranges
+from vislam_lib.core.metrics import altitude_ranges, real_data_figures
 from vislam_lib.core.predict import dead_reckoning
 from vislam_lib.core.slam import SlamConfig, run_slam
 from vislam_lib.data import DataError, load
@@ -65,9 +64,9 @@ def configurations(sigma_px: float | None = None) -> list[tuple[str, str, SlamCo
 
 
 def figures(result) -> dict:
-    """The row of one run: run_job.real_data_figures plus the plane-removed altitude range,
+    """The row of one run: metrics.real_data_figures plus the plane-removed altitude range,
     the final bias (± std) and the filter's run time."""
-    row = dict(run_job.real_data_figures(result))
+    row = dict(real_data_figures(result))
     row["altitude_range_flat_m"] = altitude_ranges(result.poses)[1]
     row["runtime_s"] = float(result.stats["runtime_s"])
     row["observations"] = int(result.stats["observations"])

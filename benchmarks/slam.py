@@ -44,7 +44,7 @@ from threadpoolctl import threadpool_info, threadpool_limits
 from vislam_lib.core import slam
 from vislam_lib.data import DataError, load, subsample
 from vislam_lib.data.lesson_sets import load_lesson
-from vislam_lib.lessons.figures import syrk_seconds, update_cost
+from vislam_lib.experiments.update_cost import syrk_seconds, update_cost
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_03 = ROOT.parent / "shared" / "data" / "03.npz"

@@ -10,6 +10,7 @@ from vislam_lib.core.camera import (
     observe,
     pi,
     pixels,
+    stereo_depth_std,
     stereo_matrix,
     triangulate,
 )
@@ -117,3 +118,9 @@ def test_landmark_from_stereo_jacobians(rng):
 
         assert np.allclose(Jx[i], fd_jacobian(f_pose, np.zeros(6)), atol=1e-5)
         assert np.allclose(Jz[i], fd_jacobian(f_z, z[i]), rtol=1e-6, atol=1e-6)
+
+
+def test_stereo_depth_std_is_the_first_order_spread_of_fb_over_d(rng):
+    f, b, sigma, z = 552.55, 0.6, 1.0, 10.0  # 33 px of disparity: first order holds
+    d = f * b / z + np.sqrt(2) * sigma * rng.standard_normal(200_000)
+    assert np.isclose(np.std(f * b / d), stereo_depth_std(z, f, b, sigma), rtol=0.02)

@@ -1,5 +1,6 @@
 """Landmark mapping with known poses: the per-landmark update against the dense textbook
-form, the map against ground truth, and gating against injected outliers."""
+form, the map against ground truth, gating against injected outliers, and the record
+callback that reports every step."""
 
 import numpy as np
 import pytest
@@ -8,6 +9,8 @@ from scipy.stats import chi2
 from vislam_lib.core.camera import observe
 from vislam_lib.core.errors import InputError
 from vislam_lib.core.mapping import (
+    OUTCOMES,
+    MapStep,
     dense_update,
     map_landmarks,
     map_landmarks_dense,
@@ -153,3 +156,28 @@ def test_bad_poses(small):
     bad[3, 0, 3] = np.nan
     with pytest.raises(InputError, match="finite"):
         map_landmarks(small, bad)
+
+
+def test_record_reports_every_step_and_changes_nothing():
+    ds = simulate(n_steps=100, seed=11, outlier_rate=0.05)
+    steps = []
+    res = map_landmarks(ds, ds.gt_poses, record=steps.append)
+    ref = map_landmarks(ds, ds.gt_poses)
+    assert np.array_equal(res.means, ref.means, equal_nan=True)
+    assert np.array_equal(res.covs, ref.covs) and np.array_equal(res.nis, ref.nis)
+    assert all(isinstance(s, MapStep) for s in steps)
+    seen = [t for t in range(ds.n_steps) if len(ds.observations_at(t)[0])]
+    assert [s.step for s in steps] == seen
+    assert np.array_equal(np.concatenate([s.ids for s in steps]), ds.obs_landmark)
+    outcome = np.concatenate([s.outcome for s in steps])
+    counts = np.bincount(outcome, minlength=len(OUTCOMES))
+    assert dict(zip(OUTCOMES, counts.tolist(), strict=True)) == {
+        "initialized": res.n_initialized, "updated": res.used, "gated": res.rejected_gate,
+        "geometry": res.rejected_geometry}
+    nis = np.concatenate([s.nis for s in steps])
+    assert np.array_equal(nis[outcome == OUTCOMES.index("updated")], res.nis)
+    # the state after the last step of each landmark is the final map
+    last = steps[-1]
+    ok = np.isfinite(last.means[:, 0])
+    assert np.array_equal(last.means[ok], res.means[last.ids[ok]])
+    assert np.array_equal(last.covs[ok], res.covs[last.ids[ok]])

@@ -1,4 +1,5 @@
-"""ATE, RPE, KITTI segments, association, NEES/NIS and the χ² bands; cross-checked with evo."""
+"""ATE, RPE, KITTI segments, association, NEES/NIS and the χ² bands (cross-checked with evo);
+the truncated χ² density, the map RMSE, the real-data figures, and the package's exports."""
 
 import copy
 import json
@@ -250,6 +251,60 @@ def test_chi2_bands():
     assert M.GATE_CHI2_4 == M.nis_gate(4, 0.95)  # the constant is the 95% gate, to the last bit
     with pytest.raises(M.MetricsError):
         M.nees_band(6, 0)
+
+
+def test_truncated_chi2_pdf_integrates_to_one():
+    from scipy.stats import chi2
+
+    g = M.nis_gate(4)
+    x = np.linspace(0, g, 20001)
+    y = M.truncated_chi2_pdf(x, 4, g)
+    assert np.trapezoid(y, x) == pytest.approx(1.0, abs=1e-6)
+    assert M.truncated_chi2_pdf(np.array([g + 1]), 4, g)[0] == 0
+    np.testing.assert_allclose(M.truncated_chi2_pdf(x[:5], 4), chi2.pdf(x[:5], 4))
+
+
+# ---------------------------------------------------------------- maps and real-data figures
+def test_map_rmse_over_the_estimated_landmarks():
+    gt = np.zeros((4, 3))
+    est = np.array([[3.0, 4.0, 0.0], [0.0, 0.0, 0.0], [np.nan] * 3, [1.0, 0.0, 0.0]])
+    assert M.map_rmse(est, gt) == pytest.approx(np.sqrt(26.0 / 3))
+    assert M.map_rmse(est, gt, mask=np.array([False, True, False, True])) == \
+        pytest.approx(np.sqrt(0.5))
+    assert np.isnan(M.map_rmse(np.full((2, 3), np.nan), gt[:2]))
+
+
+def test_real_data_figures_of_a_run():
+    from types import SimpleNamespace
+
+    poses = np.broadcast_to(np.eye(4), (5, 4, 4)).copy()
+    poses[:, 0, 3] = np.arange(5.0)
+    poses[:, 2, 3] = [0.0, 1.0, -2.0, 0.5, 3.0]
+    run = SimpleNamespace(stats={"accepted": 90, "rejected_gate": 10}, nis=np.array([3.0, 5.0]),
+                          poses=poses, reprojection=np.array([0.1, 0.4, 0.2]))
+    got = M.real_data_figures(run)
+    assert got == {"mean_nis": 4.0, "gate_accept_share": 0.9, "altitude_range_m": 5.0,
+                   "median_reprojection_px": 0.2}
+    assert got["altitude_range_m"] == M.altitude_ranges(poses)[0]
+    none = SimpleNamespace(stats={"accepted": 0, "rejected_gate": 0}, nis=np.zeros(0),
+                           poses=poses, reprojection=np.zeros(0))
+    assert all(np.isnan(v) for k, v in M.real_data_figures(none).items()
+               if k != "altitude_range_m")
+
+
+# ---------------------------------------------------------------- the package
+def test_every_name_of_the_parts_is_exported():
+    from vislam_lib.core.metrics import checks, consistency, maps, trajectory
+
+    for part in (checks, trajectory, consistency, maps):
+        for name in part.__all__:
+            assert name in M.__all__ and getattr(M, name) is getattr(part, name), name
+    assert sorted(M.__all__) == sorted(set().union(*(p.__all__ for p in (
+        checks, trajectory, consistency, maps))))
+    with pytest.raises(M.MetricsError, match=r"est: expected poses of shape \(T, 4, 4\)"):
+        M.check_poses(np.eye(4), "est")
+    with pytest.raises(M.MetricsError, match="finite"):
+        M.check_poses(np.full((2, 4, 4), np.nan), "gt")
 
 
 # ---------------------------------------------------------------- cross-check with evo

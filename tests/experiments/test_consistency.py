@@ -1,4 +1,4 @@
-"""Consistency over Monte Carlo runs (issue 7 item 4, lesson 05): the invariant EKF is the more
+"""Consistency over Monte Carlo runs (lesson 05): the invariant EKF is the more
 consistent of the two joint filters over the SAME runs, prediction alone is consistent, the
 stereo NIS follows a truncated χ²₄; and the run functions and plot helpers of lesson 05.
 
@@ -142,16 +142,7 @@ def test_sample_initial_pose_follows_the_prior():
         slam_nees.sample_initial_pose(T, -1.0, 0)
 
 
-# ------------------------------------------------------------------ plot helpers (section 6)
-def test_truncated_chi2_pdf_integrates_to_one():
-    g = nis_gate(4)
-    x = np.linspace(0, g, 20001)
-    y = figures.truncated_chi2_pdf(x, 4, g)
-    assert np.trapezoid(y, x) == pytest.approx(1.0, abs=1e-6)
-    assert figures.truncated_chi2_pdf(np.array([g + 1]), 4, g)[0] == 0
-    np.testing.assert_allclose(figures.truncated_chi2_pdf(x[:5], 4), chi2.pdf(x[:5], 4))
-
-
+# ------------------------------------------------------------- plot helpers (figures.consistency)
 def test_plot_nis_histogram_draws_a_density():
     bins = slam_nees.NIS_BINS
     counts = np.stack([np.histogram(np.random.default_rng(s).chisquare(4, 2000), bins)[0]
@@ -189,7 +180,7 @@ def test_plot_anees_sweep_and_rms_lines():
     plt.close(fig)
 
 
-# ------------------------------------------------------------------ widget (widgets section 5)
+# ------------------------------------------------------------------ widget (widgets.lesson05)
 def _fake_mc(R=4, T=20):
     rng = np.random.default_rng(0)
     return {key: {b: rng.chisquare(d, (R, T)) * scale for b, d in

@@ -1,6 +1,7 @@
-"""Lesson 06 / issue 10 on the course's real 03: the corrected data and the bias filter beat
-the report's model (skipped without the file), plus the plot helpers of figures.py §7 and the
-report script's refusal of a missing file (always run)."""
+"""Lesson 06 on the course's real 03: the corrected data and the bias filter beat the report's
+model (skipped without the file), plus the flatness of a drive (core.metrics.altitude_ranges),
+the plot helpers of lessons.figures.real_data and the report script's refusal of a missing
+file (always run)."""
 
 import importlib.util
 import time
@@ -10,7 +11,6 @@ import matplotlib
 import numpy as np
 import pytest
 
-from vislam_lib.cli import run_job
 from vislam_lib.core import metrics
 from vislam_lib.core.lie import exp_so3
 from vislam_lib.core.slam import SlamConfig, run_slam
@@ -53,7 +53,7 @@ def test_corrected_bias_filter_beats_the_reports_model(real):
     base = run_slam(real, SlamConfig(sigma_px=2.0))
     best = run_slam(corrections.correct_course_data(real), corrections.real_data_config())
     elapsed = time.perf_counter() - t0
-    fb, fx = run_job.real_data_figures(base), run_job.real_data_figures(best)
+    fb, fx = metrics.real_data_figures(base), metrics.real_data_figures(best)
     for r in (base, best):
         assert np.all(np.isfinite(r.poses)) and np.all(np.isfinite(r.pose_covs))
     assert np.all(np.isfinite(best.gyro_bias)) and np.all(best.gyro_bias_std > 0)

@@ -1,5 +1,6 @@
-"""Lesson 02's helpers: the Monte Carlo NEES of the prediction (vislam_lib.experiments.prediction_nees), the
-error plots (vislam_lib.lessons.figures section 3) and the W-scale / time-step widget (widgets section 2)."""
+"""Lesson 02's helpers: the Monte Carlo NEES of the prediction
+(vislam_lib.experiments.prediction_nees), the error plots (vislam_lib.lessons.figures.trajectories)
+and the W-scale / time-step widget (vislam_lib.lessons.widgets.lesson02)."""
 
 from functools import partial
 
@@ -33,8 +34,8 @@ def _line(ax, label):
 
 # ------------------------------------------------------------------ Monte Carlo NEES
 def test_monte_carlo_nees_matched_w_inside_band_mistuned_outside():
-    """The issue's test: the Monte Carlo NEES of the matched W lies inside the 95% χ² band;
-    W/10 (overconfident) lies above it and 10 W (underconfident) below it."""
+    """The Monte Carlo NEES of the matched W lies inside the 95% χ² band; W/10
+    (overconfident) lies above it and 10 W (underconfident) below it."""
     R, n = 25, 150
     fn = partial(prediction_nees_run, w_scales=(1.0, 0.1, 10.0), n_steps=n)
     runs = run_monte_carlo(fn, range(R), processes=2)
@@ -155,7 +156,7 @@ def test_position_error_covers_the_simulated_error():
     assert 0.02 < outside < 0.09, outside
 
 
-# ------------------------------------------------------------------ plots (section 3)
+# ------------------------------------------------------------------ plots (figures.trajectories)
 def test_draw_error_band_draws_the_envelope():
     fig, ax = plt.subplots()
     t = np.linspace(0, 10, 11)
@@ -199,7 +200,7 @@ def test_plot_nees_side_by_side():
         figures.plot_nees(t, {}, band)
 
 
-# ------------------------------------------------------------------ widget (section 2)
+# ------------------------------------------------------------------ widget (widgets.lesson02)
 def test_draw_prediction_draws_the_coarse_dead_reckoning(drive):
     fig = draw_prediction(drive, w_scale=3.0, every=4, nsigma=2.0)
     ax_map, ax_err = fig.axes[:2]

@@ -1,17 +1,16 @@
-"""What lesson 03 draws and records (vislam_lib.lessons.figures section 5, vislam_lib.lessons.widgets section 4):
-the recorded map history is the mapping filter's own state, the ellipses have the sizes of
-the covariances, the widget shows the landmarks of its window coloured by their error."""
+"""What lesson 03 draws (vislam_lib.lessons.figures.maps, vislam_lib.lessons.widgets.lesson03): the
+ellipses have the sizes of the covariances, the widget shows the landmarks of its window
+coloured by their error. The map history it draws is tested in tests/experiments/."""
 
 import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 
-from vislam_lib.core.errors import InputError
+from vislam_lib.core.camera import stereo_depth_std
 from vislam_lib.core.lie import exp_so3
-from vislam_lib.core.mapping import map_landmarks
-from vislam_lib.core.metrics import GATE_CHI2_4
-from vislam_lib.data import subsample
+from vislam_lib.core.mapping import OUTCOMES
 from vislam_lib.data.sim import simulate
+from vislam_lib.experiments.map_history import record_mapping
 from vislam_lib.lessons import figures, widgets
 
 
@@ -22,78 +21,11 @@ def drive():
 
 @pytest.fixture(scope="module")
 def history(drive):
-    return widgets.record_mapping(drive, drive.gt_poses)
+    return record_mapping(drive, drive.gt_poses)
 
 
 def _collection(ax, gid="landmark ellipses"):
     return next(c for c in ax.collections if c.get_gid() == gid)
-
-
-# ------------------------------------------------------------------ record_mapping
-def test_record_mapping_ends_in_the_map_of_map_landmarks(drive, history):
-    res = map_landmarks(drive, drive.gt_poses)
-    ids, means, covs, n_upd = history.state_at(drive.n_steps - 1)
-    assert np.array_equal(ids, np.flatnonzero(res.initialized))
-    assert np.array_equal(means, res.means[ids]) and np.array_equal(covs, res.covs[ids])
-    c = history.counts()
-    assert c == {"initialized": res.n_initialized, "updated": res.used,
-                 "gated": res.rejected_gate, "geometry": res.rejected_geometry}
-    assert sum(c.values()) == drive.n_observations
-    assert n_upd.sum() == res.used
-    # the NIS of the accepted rows are the ones map_landmarks reports, in the same order
-    accepted = history.outcome == widgets.OUTCOMES.index("updated")
-    assert np.allclose(history.nis[accepted], res.nis)
-    assert (history.nis[history.outcome == widgets.OUTCOMES.index("gated")] > GATE_CHI2_4).all()
-
-
-def test_state_at_a_step_is_the_map_of_the_data_up_to_that_step(drive, history):
-    step = 47
-    part = subsample(drive, first=step + 1)
-    res = map_landmarks(part, part.gt_poses)
-    ids, means, covs, _ = history.state_at(step)
-    assert np.array_equal(ids, np.flatnonzero(res.initialized))
-    assert np.allclose(means, res.means[ids], atol=1e-12)
-    assert np.allclose(covs, res.covs[ids], atol=1e-12)
-    with pytest.raises(ValueError, match="step must be in"):
-        history.state_at(drive.n_steps)
-
-
-def test_landmark_ellipses_only_shrink(history):
-    """An EKF update with known poses subtracts K S Kᵀ ⪰ 0: no covariance ever grows, so
-    every ellipse the widget draws shrinks (or stays) from one sighting to the next."""
-    ok = np.isfinite(history.means[:, 0])
-    order = np.lexsort((np.arange(len(ok)), history.landmark))
-    order = order[ok[order]]  # rows after which the landmark exists
-    lm, tr = history.landmark[order], np.trace(history.covs[order], axis1=1, axis2=2)
-    same = lm[1:] == lm[:-1]
-    assert same.sum() > 1000
-    assert (tr[1:][same] <= tr[:-1][same] * (1 + 1e-12)).all()
-    # and shrink a lot: a landmark seen 10 times ends with a far smaller ellipse
-    upd = history.outcome[order] == widgets.OUTCOMES.index("updated")
-    starts = np.r_[True, lm[1:] != lm[:-1]]
-    ratio = []
-    for j in np.unique(lm):
-        rows = np.flatnonzero(lm == j)
-        if upd[rows].sum() >= 9 and starts[rows[0]]:
-            ratio.append(tr[rows[-1]] / tr[rows[0]])
-    assert len(ratio) > 50 and np.median(ratio) < 0.2
-
-
-def test_record_mapping_marks_outliers_as_gated():
-    ds = simulate(n_steps=100, seed=11, outlier_rate=0.05)
-    h = widgets.record_mapping(ds, ds.gt_poses)
-    tried = np.isin(h.outcome, [widgets.OUTCOMES.index(k) for k in ("updated", "gated")])
-    out = ds.gt_outlier & tried
-    assert out.sum() > 100
-    caught = h.counts(out)["gated"] / out.sum()
-    kept = h.counts(~ds.gt_outlier & tried)["updated"] / (~ds.gt_outlier & tried).sum()
-    # a 95% gate keeps at most ~95% of the inliers, fewer when an outlier started a track
-    assert caught > 0.97 and 0.85 < kept < 0.96
-
-
-def test_record_mapping_refuses_bad_poses(drive):
-    with pytest.raises(InputError, match="poses of shape"):
-        widgets.record_mapping(drive, drive.gt_poses[:-1])
 
 
 # ------------------------------------------------------------------ plot: ellipses
@@ -141,15 +73,9 @@ def test_plot_landmark_map_draws_only_the_window():
     assert len(fig.axes) == 2  # the map and its colour bar
 
 
-def test_stereo_depth_std_is_the_first_order_spread_of_fb_over_d(rng):
-    f, b, sigma, z = 552.55, 0.6, 1.0, 10.0  # 33 px of disparity: first order holds
-    d = f * b / z + np.sqrt(2) * sigma * rng.standard_normal(200_000)
-    assert np.isclose(np.std(f * b / d), figures.stereo_depth_std(z, f, b, sigma), rtol=0.02)
-
-
 def test_plot_error_vs_depth_lines():
     depth = np.linspace(2, 50, 500)
-    err = figures.stereo_depth_std(depth, 550.0, 0.6) * 0.5
+    err = stereo_depth_std(depth, 550.0, 0.6) * 0.5
     fig, ax = figures.plot_error_vs_depth(depth, err, 550.0, 0.6, bins=5)
     lines = {line.get_label(): line for line in ax.lines}
     x, y = lines["σ_z of one stereo pair"].get_data()
@@ -177,8 +103,8 @@ def test_draw_map_step_shows_the_window_coloured_by_error(drive, history):
     assert f"median 2σ ellipse {np.median(width):.2f} m" in ax.get_title()
     # the landmarks that this step's observations updated (or started) are drawn thicker
     a, b = drive.step_starts[step], drive.step_starts[step + 1]
-    used = np.isin(history.outcome[a:b], [widgets.OUTCOMES.index("updated"),
-                                          widgets.OUTCOMES.index("initialized")])
+    used = np.isin(history.outcome[a:b], [OUTCOMES.index("updated"),
+                                          OUTCOMES.index("initialized")])
     seen = np.isin(ids[sel], drive.obs_landmark[a:b][used])
     assert 10 < seen.sum() < sel.sum()
     assert np.allclose(coll.get_linewidths(), np.where(seen, 2.4, 0.8))

@@ -1,15 +1,17 @@
-"""Lesson 04's helpers: the update-cost figure (vislam_lib.lessons.figures section 4) and the V/W
-re-run widget (vislam_lib.lessons.widgets section 3): the figures hold the numbers they claim."""
+"""Lesson 04's figures: the update-cost figure (vislam_lib.lessons.figures.cost) and the V/W re-run
+widget (vislam_lib.lessons.widgets.lesson04): the figures hold the numbers they claim. What they
+draw is tested in tests/experiments/ (test_update_cost.py, test_slam_reruns.py)."""
 
 import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 
 from vislam_lib.core.errors import FilterHealthError
-from vislam_lib.core.metrics import ate
-from vislam_lib.core.slam import SlamConfig, default_noise, run_slam
+from vislam_lib.core.slam import default_noise, run_slam
 from vislam_lib.data import subsample
 from vislam_lib.data.sim import simulate
+from vislam_lib.experiments.slam_reruns import rerun_slam
+from vislam_lib.experiments.update_cost import update_cost
 from vislam_lib.lessons import figures, widgets
 
 
@@ -23,35 +25,12 @@ def _line(ax, label):
 
 
 # ------------------------------------------------------------------ plot: update cost
-def test_update_cost_takes_the_size_before_the_update():
-    size = np.array([6, 30, 42, 42, 36])
-    rows = np.array([0, 16, 0, 24, 20])
-    secs = np.array([0.0, 1e-3, 0.0, 2e-3, 3e-3])
-    N, m, t = figures.update_cost(size, rows, secs)
-    assert N.tolist() == [6, 42, 42] and m.tolist() == [16, 24, 20]
-    assert np.allclose(t, [1e-3, 2e-3, 3e-3])
-    with pytest.raises(ValueError, match=r"three \(T,\) arrays"):
-        figures.update_cost(size, rows[:-1], secs)
-
-
-def test_update_cost_of_a_run(small):
-    res = run_slam(small)
-    N, m, t = figures.update_cost(res.state_size, res.update_rows, res.update_time)
-    assert len(N) == (res.update_rows > 0).sum() > 40
-    assert (m % 3 == 0).all() and (t > 0).all() and (N >= 6).all()
-    assert m.sum() == 3 * res.stats["accepted"]  # 3k rows: isotropic V is compressed exactly
-
-
-def test_syrk_seconds_runs_the_product():
-    assert 0 < figures.syrk_seconds(200, 40, repeats=3) < 5
-
-
 def test_plot_update_cost_draws_the_measured_points(small):
     res = run_slam(small)
     ref = (np.array([100, 200]), np.array([40, 40]), np.array([1e-4, 4e-4]))
     fig, (ax_n, ax_t) = figures.plot_update_cost({"window": res}, reference=ref)
     assert np.array_equal(_line(ax_n, "window").get_ydata(), res.state_size)
-    N, m, t = figures.update_cost(res.state_size, res.update_rows, res.update_time)
+    N, m, t = update_cost(res.state_size, res.update_rows, res.update_time)
     scatter = next(c for c in ax_t.collections if c.get_label() == "window")
     assert np.allclose(scatter.get_offsets(), np.c_[N.astype(float) ** 2 * m, t * 1e3])
     cross = next(c for c in ax_t.collections if "syrk" in c.get_label())
@@ -60,30 +39,10 @@ def test_plot_update_cost_draws_the_measured_points(small):
 
 
 # ------------------------------------------------------------------ widgets: V and W re-run
-def test_rerun_slam_scales_the_dataset_noise(small):
-    run = widgets.rerun_slam(small, sigma_px=2.0, v_scale=0.5, w_scale=3.0)
-    sv, sw = default_noise(small)
-    assert run.config.sigma_px == 2.0
-    assert np.isclose(run.config.sigma_v, 0.5 * sv) and np.isclose(run.config.sigma_w, 3.0 * sw)
-    ref = run_slam(small, SlamConfig(sigma_px=2.0, sigma_v=0.5 * sv, sigma_w=3.0 * sw))
-    assert np.array_equal(run.result.poses, ref.poses)
-    assert np.isclose(run.ate_slam, ate(ref.poses, small.gt_poses).rmse)
-    assert run.ate_dead_reckoning > run.ate_slam > 0 and run.seconds > 0
-    # another V gives another estimate
-    other = widgets.rerun_slam(small, sigma_px=0.5)
-    assert np.abs(other.result.poses - run.result.poses).max() > 1e-6
-
-
-@pytest.mark.parametrize("bad", [dict(sigma_px=0.0), dict(v_scale=-1.0), dict(w_scale=np.nan)])
-def test_rerun_slam_rejects_bad_noise(small, bad):
-    with pytest.raises(ValueError, match="must be a finite number > 0"):
-        widgets.rerun_slam(small, **bad)
-
-
 def test_draw_slam_rerun_draws_the_run(small):
     fig = widgets.draw_slam_rerun(small, sigma_px=1.5, v_scale=2.0, w_scale=0.5)
     ax_map, ax_err = fig.axes
-    run = widgets.rerun_slam(small, sigma_px=1.5, v_scale=2.0, w_scale=0.5)
+    run = rerun_slam(small, sigma_px=1.5, v_scale=2.0, w_scale=0.5)
     line = _line(ax_map, "SLAM")
     assert np.allclose(np.c_[line.get_xdata(), line.get_ydata()], run.result.poses[:, :2, 3])
     err = _line(ax_err, "dead reckoning").get_ydata()

@@ -1,5 +1,6 @@
-"""What the lessons draw (vislam_lib.lessons.figures, vislam_lib.lessons.widgets) and the lesson helpers
-(vislam_lib.lessons.source): the figures hold the numbers they claim to show."""
+"""What lesson 01 draws (vislam_lib.lessons.figures.frames, vislam_lib.lessons.widgets.lesson01),
+the lesson 06 bias widget, and the lesson helpers (vislam_lib.lessons.source): the figures hold
+the numbers they claim to show."""
 
 import matplotlib.pyplot as plt
 import numpy as np

@@ -14,35 +14,14 @@ from pathlib import Path
 import numpy as np
 
 from ..core.mapping import map_landmarks
-from ..core.metrics import ate, nees, rpe
+from ..core.metrics import ate, map_rmse, nees, real_data_figures, rpe
 from ..core.predict import dead_reckoning, motion_noise
 from ..core.slam import SlamConfig, default_noise, run_slam
 from ..data.trajio import write_kitti, write_tum
 
-__all__ = ["MODES", "run", "map_rmse", "real_data_figures"]
+__all__ = ["MODES", "run"]
 
 MODES = ("slam", "mapping", "dead-reckoning")
-
-
-def map_rmse(landmarks, gt_landmarks, mask=None) -> float:
-    """RMSE (m) of the estimated landmarks (M, 3) against ground truth, over those estimated."""
-    ok = np.isfinite(landmarks[:, 0]) if mask is None else mask
-    if not ok.any():
-        return float("nan")
-    return float(np.sqrt(np.mean(np.sum((landmarks[ok] - gt_landmarks[ok]) ** 2, axis=1))))
-
-
-def real_data_figures(result) -> dict:
-    """The figures that judge SLAM where there is no ground truth (DESIGN §7)."""
-    s = result.stats
-    tested = s["accepted"] + s["rejected_gate"]
-    return {
-        "mean_nis": float(np.mean(result.nis)) if len(result.nis) else float("nan"),
-        "gate_accept_share": float(s["accepted"] / tested) if tested else float("nan"),
-        "altitude_range_m": float(np.ptp(result.poses[:, 2, 3])),
-        "median_reprojection_px": float(np.median(result.reprojection))
-        if len(result.reprojection) else float("nan"),
-    }
 
 
 def _round(d):

@@ -27,6 +27,7 @@ __all__ = [
     "Observation",
     "triangulate",
     "TriangulationLimits",
+    "stereo_depth_std",
     "landmark_from_stereo",
 ]
 
@@ -162,6 +163,17 @@ def triangulate(z, K, b: float, limits: TriangulationLimits | None = None):
     p[~valid] = np.nan
     J[~valid] = np.nan
     return p, J, valid
+
+
+def stereo_depth_std(depth, f: float, b: float, sigma_px: float = 1.0):
+    """Depth standard deviation of one rectified stereo pair: ``z = f b / d`` with the
+    disparity ``d = uL - uR`` of two pixels of noise σ each (``σ_d = √2 σ``), so to first
+    order ``σ_z = |dz/dd| σ_d = z² σ_d / (f b)``.
+
+    >>> round(float(stereo_depth_std(30.0, 552.55, 0.6)), 2)
+    3.84
+    """
+    return np.asarray(depth, dtype=float) ** 2 * np.sqrt(2.0) * sigma_px / (f * b)
 
 
 def landmark_from_stereo(z, K, b: float, world_T_imu, imu_T_cam,

@@ -4,6 +4,8 @@ With the poses known, the landmarks are independent: the map covariance is
 block-diagonal (one 3x3 block per landmark), and the update of a step runs per
 landmark, vectorized over the k landmarks observed, O(k) per step. The dense textbook
 update over the full 3M state is kept for teaching and as the reference in tests.
+``map_landmarks(..., record=)`` reports every step (a :class:`MapStep`), so that the map's
+history (``experiments.map_history``) comes from this one loop.
 """
 
 from __future__ import annotations
@@ -18,6 +20,8 @@ from .metrics import GATE_CHI2_4
 
 __all__ = [
     "MapResult",
+    "OUTCOMES",
+    "MapStep",
     "update_landmarks",
     "map_landmarks",
     "dense_update",
@@ -47,6 +51,30 @@ class MapResult:
     @property
     def n_initialized(self) -> int:
         return int(self.initialized.sum())
+
+
+OUTCOMES = ("initialized", "updated", "gated", "geometry")
+"""What became of one observation in the mapping filter: it started its landmark
+(triangulated), updated it, was rejected by the χ² gate, or could not be used (bad
+disparity or depth on first sight, or a landmark behind the camera). ``MapResult`` counts
+them as ``n_initialized``, ``used``, ``rejected_gate`` and ``rejected_geometry``."""
+
+
+@dataclass(frozen=True)
+class MapStep:
+    """What one step of :func:`map_landmarks` did, for a ``record`` callback (e.g. to keep
+    the map's history). Rows are the step's k observations, in the order of the data.
+
+    ids: (k,) landmarks observed; means: (k, 3) and covs: (k, 3, 3) their state after the
+    step (NaN mean while not initialized); outcome: (k,) int8 index into :data:`OUTCOMES`;
+    nis: (k,) the NIS of the residual (NaN where no update was tried)."""
+
+    step: int
+    ids: np.ndarray
+    means: np.ndarray
+    covs: np.ndarray
+    outcome: np.ndarray
+    nis: np.ndarray
 
 
 def update_landmarks(m, P, z, pose, K_s, cam_T_imu, V, gate: float | None = GATE_CHI2_4,
@@ -103,12 +131,14 @@ def _validate(ds, poses):
 
 
 def map_landmarks(ds, poses, sigma_px: float = 1.0, gate: float | None = GATE_CHI2_4,
-                  limits: TriangulationLimits | None = None) -> MapResult:
+                  limits: TriangulationLimits | None = None, record=None) -> MapResult:
     """Map every landmark of a Dataset from known poses (T, 4, 4) world_T_imu.
 
     A landmark enters on its first valid stereo observation with the covariance of its
     triangulation ``J_z V J_zᵀ``; each later observation updates it (``update_landmarks``).
-    V = ``sigma_px² I₄``."""
+    V = ``sigma_px² I₄``. ``record``: a callable that gets a :class:`MapStep` after each
+    step with observations (what became of each, the state of the landmarks seen), e.g.
+    to keep the map's history; it changes nothing of the result."""
     poses = _validate(ds, poses)
     V = sigma_px**2 * np.eye(4)
     min_depth = (limits or TriangulationLimits()).min_depth
@@ -117,20 +147,23 @@ def map_landmarks(ds, poses, sigma_px: float = 1.0, gate: float | None = GATE_CH
     covs = np.zeros((M, 3, 3))
     init = np.zeros(M, dtype=bool)
     K_s, cTi = ds.K_s, ds.cam_T_imu
-    nis_all, used, rej_gate, rej_geom = [], 0, 0, 0
+    started, updated, gated, unusable = range(len(OUTCOMES))
+    counts = np.zeros(len(OUTCOMES), dtype=int)  # observations per outcome
+    nis_all = []
     for t in range(ds.n_steps):
         ids, z = ds.observations_at(t)
         if len(ids) == 0:
             continue
         known = init[ids]
+        outcome = np.full(len(ids), unusable, dtype=np.int8)
+        nis_t = np.full(len(ids), np.nan)
         if known.any():
             j = ids[known]
             m_new, P_new, ok, nis, front = update_landmarks(means[j], covs[j], z[known], poses[t],
                                                             K_s, cTi, V, gate, min_depth)
             means[j], covs[j] = m_new, P_new
-            used += int(ok.sum())
-            rej_gate += int((~ok & front).sum())
-            rej_geom += int((~front).sum())
+            outcome[known] = np.where(ok, updated, np.where(front, gated, unusable))
+            nis_t[known] = nis
             nis_all.append(nis[ok])
         new = ~known
         if new.any():
@@ -141,10 +174,13 @@ def map_landmarks(ds, poses, sigma_px: float = 1.0, gate: float | None = GATE_CH
             means[jv] = m0[valid]
             covs[jv] = Jz[valid] @ V @ np.swapaxes(Jz[valid], 1, 2)
             init[jv] = True
-            rej_geom += int((~valid).sum())
+            outcome[new] = np.where(valid, started, unusable)
+        counts += np.bincount(outcome, minlength=len(OUTCOMES))
+        if record is not None:
+            record(MapStep(t, ids, means[ids], covs[ids], outcome, nis_t))
     nis = np.concatenate(nis_all) if nis_all else np.zeros(0)
-    return MapResult(means=means, covs=covs, initialized=init, nis=nis, used=used,
-                     rejected_gate=rej_gate, rejected_geometry=rej_geom)
+    return MapResult(means=means, covs=covs, initialized=init, nis=nis, used=int(counts[updated]),
+                     rejected_gate=int(counts[gated]), rejected_geometry=int(counts[unusable]))
 
 
 # ------------------------------------------------------------------ the dense textbook form

@@ -111,7 +111,8 @@ class SourceTree:
             lessons.append(lesson_of(nb, rel))
         if errors:
             raise ReleaseError("nbgrader metadata is missing or wrong; fix these cells "
-                               "(see CONTRIBUTING.md §9 / the instructor README):\n" + "\n".join(errors))
+                               "(see CONTRIBUTING.md §9 / the instructor README):\n"
+                               + "\n".join(errors))
         lib = []
         for p in self.library:
             if p.suffix == ".py":

@@ -1,6 +1,5 @@
-"""Trajectory error and filter consistency (DESIGN §4).
+"""Trajectory accuracy against ground truth (CONTRIBUTING.md §4), poses (T, 4, 4) world_T_body.
 
-Accuracy, poses (T, 4, 4) world_T_body:
 - :func:`umeyama` and :func:`align_trajectory`: the SE(3) / Sim(3) least-squares alignment of evo
   (``evo_ape -a`` / ``-as``);
 - :func:`ate`: absolute trajectory error, the position error after alignment
@@ -9,12 +8,8 @@ Accuracy, poses (T, 4, 4) world_T_body:
   travelled distance, with evo's pair selection (``evo_rpe --delta N --delta_unit f|m``);
 - :func:`kitti_segment_errors`: translational % and rotational deg/m over 100..800 m, as the
   KITTI odometry devkit computes them;
-- :func:`associate`: time-stamp association, as evo's ``--t_max_diff`` (nearest time).
-
-Consistency, right perturbation ``T = μ exp(δ^)``, twists ``[v; ω]``:
-- :func:`pose_error` ``e = log(μ⁻¹ T_true)``; :func:`nees` ``eᵀ Σ⁻¹ e``; :func:`nis` ``rᵀ S⁻¹ r``
-  (Cholesky solves, vectorized over any leading axes, e.g. (runs, time));
-- :func:`anees`, and the χ² bands :func:`nees_band` and :func:`nis_gate`.
+- :func:`associate`: time-stamp association, as evo's ``--t_max_diff`` (nearest time);
+- :func:`evaluate`: all of them at once, as ``vislam evaluate EST GT`` prints them.
 
 All errors of the user's input raise :class:`MetricsError` (a ValueError).
 """
@@ -25,13 +20,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .lie import inv_se3, log_se3, log_so3
+from ..lie import inv_se3, log_so3
+from .checks import MetricsError, check_pose_pair, check_poses
 
 __all__ = [
-    "GATE_CHI2_4",
-    "altitude_ranges",
-    "plane_residual",
-    "MetricsError",
+    "KITTI_LENGTHS",
     "ErrorStats",
     "ATEResult",
     "RPEResult",
@@ -45,22 +38,9 @@ __all__ = [
     "associate",
     "Evaluation",
     "evaluate",
-    "mahalanobis_sq",
-    "pose_error",
-    "nees",
-    "nis",
-    "anees",
-    "nees_band",
-    "nis_gate",
-    "KITTI_LENGTHS",
 ]
 
-GATE_CHI2_4 = 9.487729036781154  # nis_gate(4, 0.95): the 95% gate of one stereo residual
 KITTI_LENGTHS = (100.0, 200.0, 300.0, 400.0, 500.0, 600.0, 700.0, 800.0)
-
-
-class MetricsError(ValueError):
-    """Input to a metric is malformed (shapes, lengths, degenerate data, Σ not PD)."""
 
 
 # ---------------------------------------------------------------- statistics
@@ -95,26 +75,6 @@ class ErrorStats:
 def _num(x: float):
     """A float for JSON: NaN becomes None."""
     return None if np.isnan(x) else float(x)
-
-
-# ---------------------------------------------------------------- input checks
-def _poses(x, name: str) -> np.ndarray:
-    x = np.asarray(x, dtype=float)
-    if x.ndim != 3 or x.shape[1:] != (4, 4):
-        raise MetricsError(f"{name}: expected poses of shape (T, 4, 4), got {x.shape}")
-    if not np.all(np.isfinite(x)):
-        raise MetricsError(f"{name}: expected finite poses, found NaN or inf")
-    return x
-
-
-def _pair(est, gt) -> tuple[np.ndarray, np.ndarray]:
-    est, gt = _poses(est, "est"), _poses(gt, "gt")
-    if len(est) != len(gt):
-        raise MetricsError(f"est and gt must have the same number of poses (associate them "
-                           f"first), got {len(est)} and {len(gt)}")
-    if len(est) < 2:
-        raise MetricsError(f"expected at least 2 poses, got {len(est)}")
-    return est, gt
 
 
 # ---------------------------------------------------------------- alignment
@@ -159,7 +119,7 @@ def align_trajectory(est, gt, kind: str = "se3"):
     Returns (aligned (T, 4, 4), R, t, s): rotations ``R R_i``, positions ``s R p_i + t``
     (for Sim(3) the scale acts on positions only, as evo's ``-as``)."""
     kind = _check_align(kind)
-    est, gt = _pair(est, gt)
+    est, gt = check_pose_pair(est, gt)
     if kind == "none":
         return est.copy(), np.eye(3), np.zeros(3), 1.0
     R, t, s = umeyama(est[:, :3, 3], gt[:, :3, 3], with_scale=(kind == "sim3"))
@@ -208,7 +168,7 @@ def rpe_pairs(poses, delta, unit: str = "frames") -> np.ndarray:
     frames: ``(0, δ), (δ, 2δ), ...``; meters: from pose ``i`` the next pose ``j`` at which the
     path length summed step by step from ``i`` first reaches ``δ`` (``>=``), then from ``j``,
     the running sum restarting at 0 (evo's ``filter_pairs_by_path``)."""
-    poses = _poses(poses, "poses")
+    poses = check_poses(poses, "poses")
     unit = _check_unit(unit)
     n = len(poses)
     if unit == "frames":
@@ -262,7 +222,7 @@ def rpe(est, gt, delta=1, unit: str = "frames", align: str = "none",
     estimate's path (evo's default; ``pairs_from="gt"`` is ``--pairs_from_reference``).
     ``align`` is applied first (``evo_rpe -a``/``-as``); a rigid alignment leaves RPE unchanged,
     Sim(3) rescales it. Matches ``evo_rpe tum gt est --delta δ --delta_unit f|m``."""
-    est, gt = _pair(est, gt)
+    est, gt = check_pose_pair(est, gt)
     if align != "none":
         est = align_trajectory(est, gt, align)[0]
     if pairs_from not in ("est", "gt"):
@@ -313,7 +273,7 @@ def kitti_segment_errors(est, gt, lengths=KITTI_LENGTHS, step_size: int = 10) ->
     ``r_err = acos(clip((tr R(E) - 1)/2))/L``. Averages are over all segments of all lengths
     (the devkit's per-sequence number). In float64 where the devkit uses float32; NaN when
     the drive is shorter than every length."""
-    est, gt = _pair(est, gt)
+    est, gt = check_pose_pair(est, gt)
     lengths = np.asarray(lengths, dtype=float).ravel()
     if lengths.size == 0 or np.any(lengths <= 0):
         raise MetricsError(f"kitti_segment_errors: expected positive lengths, got {lengths}")
@@ -410,7 +370,7 @@ def evaluate(est, gt, t_est=None, t_gt=None, align: str = "se3", delta=1,
     (``evo_ape --t_max_diff``); without, by index (equal lengths required). RPE and the KITTI
     segments see the Sim(3) scale when ``align="sim3"`` (as ``evo_rpe -as``); a rigid alignment
     does not change them."""
-    est, gt = _poses(est, "est"), _poses(gt, "gt")
+    est, gt = check_poses(est, "est"), check_poses(gt, "gt")
     kind = _check_align(align)
     if t_est is not None and t_gt is not None:
         i_gt, i_est = associate(t_gt, t_est, t_max_diff)
@@ -427,112 +387,3 @@ def evaluate(est, gt, t_est=None, t_gt=None, align: str = "se3", delta=1,
     result_rpe = rpe(scaled, g, delta, delta_unit)
     result_kitti = kitti_segment_errors(scaled, g, lengths)
     return Evaluation(result_ate, result_rpe, result_kitti, i_est, i_gt, len(est), len(gt), by)
-
-
-# ---------------------------------------------------------------- consistency
-def mahalanobis_sq(r, S) -> np.ndarray:
-    """``rᵀ S⁻¹ r`` for (..., n) residuals and (..., n, n) SPD covariances (broadcast).
-
-    Solved with a Cholesky factor ``S = L Lᵀ``: ``|L⁻¹ r|²``; raises MetricsError naming the
-    first index at which S is not symmetric positive definite."""
-    r = np.asarray(r, dtype=float)
-    S = np.asarray(S, dtype=float)
-    if r.ndim < 1 or S.ndim < 2 or S.shape[-2:] != (r.shape[-1], r.shape[-1]):
-        raise MetricsError(f"expected residuals (..., n) and covariances (..., n, n), "
-                           f"got {r.shape} and {S.shape}")
-    scale = np.max(np.abs(S), axis=(-2, -1), keepdims=True)
-    asym = np.abs(S - np.swapaxes(S, -1, -2)) > 1e-9 * scale
-    if np.any(asym):
-        where = np.argwhere(asym.any(axis=(-2, -1)))
-        at = f" at index {tuple(int(i) for i in where[0])}" if where.size else ""
-        raise MetricsError(f"covariance is not symmetric{at}")
-    try:
-        Lc = np.linalg.cholesky(S)
-    except np.linalg.LinAlgError:
-        lam = np.linalg.eigvalsh(S)[..., 0]
-        where = np.argwhere(np.atleast_1d(lam <= 0))
-        at = f" at index {tuple(int(i) for i in where[0])}" if S.ndim > 2 and where.size else ""
-        raise MetricsError(f"covariance is not positive definite{at} "
-                           f"(smallest eigenvalue {np.min(lam):.3g})") from None
-    shape = np.broadcast_shapes(r.shape[:-1], S.shape[:-2])
-    Lc = np.broadcast_to(Lc, shape + S.shape[-2:])
-    rb = np.broadcast_to(r, shape + r.shape[-1:])
-    y = np.linalg.solve(Lc, rb[..., None])[..., 0]
-    return np.einsum("...i,...i->...", y, y)
-
-
-def pose_error(mu, T_true) -> np.ndarray:
-    """Right-perturbation pose error ``e = log_se3(μ⁻¹ T_true)``: (..., 4, 4) -> (..., 6)
-    twist ``[v; ω]``, so that ``T_true = μ exp(e^)``."""
-    return log_se3(inv_se3(mu) @ np.asarray(T_true, dtype=float))
-
-
-def nees(mu, Sigma, T_true) -> np.ndarray:
-    """NEES of a 6-dof pose: ``eᵀ Σ⁻¹ e`` with ``e = log(μ⁻¹ T_true)``.
-
-    mu, T_true: (..., 4, 4); Sigma: (..., 6, 6) in the ``[v; ω]`` order. Leading axes
-    broadcast, e.g. (runs, time). Expected value 6 for a consistent filter."""
-    return mahalanobis_sq(pose_error(mu, T_true), Sigma)
-
-
-def nis(r, S) -> np.ndarray:
-    """NIS of an innovation: ``rᵀ S⁻¹ r``; r (..., m), S (..., m, m). Expected value m."""
-    return mahalanobis_sq(r, S)
-
-
-def anees(nees_values, window=None, axis: int = 0):
-    """Average NEES. (R, T) values -> the mean over runs (axis 0), a (T,) array; with
-    ``window`` (a slice or (start, stop) of time steps) the scalar mean over the runs and the
-    window. Compare with ``nees_band(dof, runs=R)`` (per step)."""
-    v = np.asarray(nees_values, dtype=float)
-    per_step = np.mean(v, axis=axis)
-    if window is None:
-        return per_step
-    sl = window if isinstance(window, slice) else slice(*window)
-    sel = per_step[sl]
-    if sel.size == 0:
-        raise MetricsError(f"anees: the window {window} selects no time step of {per_step.size}")
-    return float(np.mean(sel))
-
-
-def nees_band(dof: int = 6, runs: int = 1, p: float = 0.95) -> np.ndarray:
-    """Two-sided ``p`` band of the ANEES of ``runs`` runs: ``chi2.ppf([α/2, 1-α/2], dof·R)/R``
-    with ``α = 1 - p``. ``nees_band(6, 25)`` -> [4.72, 7.43]."""
-    from scipy.stats import chi2
-
-    if runs < 1 or dof < 1 or not 0 < p < 1:
-        raise MetricsError(f"nees_band: expected dof >= 1, runs >= 1, 0 < p < 1, "
-                           f"got {dof}, {runs}, {p}")
-    a = 1.0 - p
-    return chi2.ppf([a / 2, 1 - a / 2], dof * runs) / runs
-
-
-def nis_gate(dof: int = 4, p: float = 0.95) -> float:
-    """One-sided χ² gate ``chi2.ppf(p, dof)``: ``nis_gate(4)`` = 9.488."""
-    from scipy.stats import chi2
-
-    if dof < 1 or not 0 < p < 1:
-        raise MetricsError(f"nis_gate: expected dof >= 1 and 0 < p < 1, got {dof}, {p}")
-    return float(chi2.ppf(p, dof))
-
-
-# ---------------------------------------------------------------- flatness (real data)
-def plane_residual(p) -> np.ndarray:
-    """(T,) world z of positions p (T, 3) minus their least-squares plane ``a x + b y + c``."""
-    A = np.c_[p[:, 0], p[:, 1], np.ones(len(p))]
-    coef = np.linalg.lstsq(A, p[:, 2], rcond=None)[0]
-    return p[:, 2] - A @ coef
-
-
-def altitude_ranges(poses) -> tuple[float, float]:
-    """``(raw, flat)`` for (T, 4, 4) world_T_imu poses: the range (m) of the world z of the
-    positions, and the same after removing their least-squares plane ``z ≈ a x + b y + c``.
-    The world frame of a course file is the first IMU frame, which need not be level: a
-    constant tilt of a few degrees adds tens of metres to ``raw`` over a kilometre and
-    nothing to ``flat``."""
-    poses = np.asarray(poses, dtype=float)
-    if poses.ndim != 3 or poses.shape[1:] != (4, 4) or len(poses) < 3:
-        raise MetricsError(f"altitude_ranges: expected poses of shape (T >= 3, 4, 4), got "
-                         f"{poses.shape}")
-    p = poses[:, :3, 3]
-    return float(np.ptp(p[:, 2])), float(np.ptp(plane_residual(p)))

@@ -1,0 +1,37 @@
+"""The error of every metric and the checks of a pose array that they share.
+
+>>> check_poses(np.eye(4)[None], "est").shape
+(1, 4, 4)
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["MetricsError", "check_poses", "check_pose_pair"]
+
+
+class MetricsError(ValueError):
+    """Input to a metric is malformed (shapes, lengths, degenerate data, Σ not PD)."""
+
+
+def check_poses(x, name: str) -> np.ndarray:
+    """``x`` as a float array of finite poses (T, 4, 4); raises MetricsError naming ``name``."""
+    x = np.asarray(x, dtype=float)
+    if x.ndim != 3 or x.shape[1:] != (4, 4):
+        raise MetricsError(f"{name}: expected poses of shape (T, 4, 4), got {x.shape}")
+    if not np.all(np.isfinite(x)):
+        raise MetricsError(f"{name}: expected finite poses, found NaN or inf")
+    return x
+
+
+def check_pose_pair(est, gt) -> tuple[np.ndarray, np.ndarray]:
+    """An estimate and its ground truth as :func:`check_poses`, of one length T >= 2 (poses
+    matched one to one: associate them first)."""
+    est, gt = check_poses(est, "est"), check_poses(gt, "gt")
+    if len(est) != len(gt):
+        raise MetricsError(f"est and gt must have the same number of poses (associate them "
+                           f"first), got {len(est)} and {len(gt)}")
+    if len(est) < 2:
+        raise MetricsError(f"expected at least 2 poses, got {len(est)}")
+    return est, gt
