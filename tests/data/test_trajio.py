@@ -122,3 +122,27 @@ def test_write_rejects_bad_poses(tmp_path, rng):
         write_tum(tmp_path / "a.tum", np.arange(3.0), bad)
     with pytest.raises(TrajectoryFileError, match="needs time stamps"):
         write_trajectory(tmp_path / "a.tum", None, poses)
+
+
+@pytest.mark.parametrize("change, match", [
+    (lambda P: P.__setitem__((1, 0, 3), np.nan), r"pose 1: expected finite poses"),
+    (lambda P: P.__setitem__((2, 3, 0), 0.1), r"pose 2: expected the last row .* found \[0\.1"),
+    (lambda P: P.__setitem__((0, 0, 0), -P[0, 0, 0]), r"pose 0: expected a rotation matrix"),
+])
+def test_pose_checks_name_the_pose(tmp_path, rng, change, match):
+    """The writers check poses with lie.as_poses and name the first bad pose."""
+    poses = _poses(rng, 3)
+    change(poses)
+    with pytest.raises(TrajectoryFileError, match=match) as info:
+        write_tum(tmp_path / "a.tum", np.arange(3.0), poses)
+    assert str(tmp_path / "a.tum") in str(info.value) and "\n" not in str(info.value)
+
+
+def test_kitti_writer_checks_shape_and_values_not_rotations(tmp_path, rng):
+    with pytest.raises(TrajectoryFileError, match=r"\(T, 4, 4\), found shape \(4, 4\)"):
+        write_kitti(tmp_path / "a.kitti", np.eye(4))
+    poses = _poses(rng, 3)
+    poses[1, :3, :3] *= 1.5  # written as given, as before: the reader refuses it
+    write_kitti(tmp_path / "a.kitti", poses)
+    with pytest.raises(TrajectoryFileError, match="line 2: expected a rotation matrix"):
+        read_kitti(tmp_path / "a.kitti")

@@ -1,4 +1,4 @@
-"""The motion-model diagnosis (issue 10): recovery of injected faults, the filter Jacobians of
+"""The motion-model diagnosis of the real data: recovery of injected faults, the filter Jacobians of
 a gyro-bias state, and the key findings on the course's real 03 (skipped without the file)."""
 
 from dataclasses import replace
@@ -8,8 +8,11 @@ import pytest
 
 from vislam_lib.core.errors import InputError
 from vislam_lib.core.lie import adjoint, exp_se3, exp_so3, hat, log_se3
+from vislam_lib.core.metrics import altitude_ranges
+from vislam_lib.core.predict import gyro_bias_jacobian, gyro_bias_transition
 from vislam_lib.data import load, sim
 from vislam_lib.experiments import diagnose as dg
+from vislam_lib.experiments.diagnose.motion import _vector_from_model
 
 ALL = ("gyro_bias", "omega_rotation", "velocity_scale", "time_offset", "extrinsic_rotation")
 FAULTS = sim.Faults(gyro_bias=(-0.01, -0.01, 0.002), omega_rotation=(0.05, -0.04, 0.0),
@@ -22,7 +25,7 @@ def _truth_vector(faults: sim.Faults, free, time_offset=0.0):
     """The value of every fitted component when ``faults`` were injected."""
     m = dg.MotionModel(gyro_bias=faults.gyro_bias, omega_rotation=faults.omega_rotation,
                        velocity_scale=faults.velocity_scale, time_offset=time_offset)
-    return dg._vector_from_model(m, free)
+    return _vector_from_model(m, free)
 
 
 def _sigma(fit):
@@ -61,7 +64,7 @@ def test_relative_poses_dead_reckon_and_still_steps():
     np.testing.assert_allclose(dg.relative_poses(ds, still=still)[5], np.eye(4), atol=1e-15)
     P = dg.dead_reckon(ds)
     np.testing.assert_allclose(P[10], np.linalg.multi_dot(D[:10]), atol=1e-9)
-    assert dg.altitude_range(P) == pytest.approx(np.ptp(P[:, 2, 3]))
+    assert altitude_ranges(P)[0] == pytest.approx(np.ptp(P[:, 2, 3]))
     # a shift of one sample uses u_{k+1}; the last step keeps the last sample
     u1 = dg.corrected_twists(ds, dg.MotionModel(sample_shift=1))
     np.testing.assert_allclose(u1, ds.twists[np.r_[1:ds.n_steps]], atol=0)
@@ -123,9 +126,9 @@ def test_fit_recovers_injected_faults(faulty):
     v, s = fit.value("velocity_scale")
     assert abs(v - 1) > 10 * s
     # the corrected model moves the dead reckoning much closer to the truth
-    gt_alt = dg.altitude_range(ds.gt_poses)
-    assert abs(dg.altitude_range(dg.dead_reckon(ds, fit.model)) - gt_alt) < \
-        0.3 * abs(dg.altitude_range(dg.dead_reckon(ds)) - gt_alt)
+    gt_alt = altitude_ranges(ds.gt_poses)[0]
+    assert abs(altitude_ranges(dg.dead_reckon(ds, fit.model))[0] - gt_alt) < \
+        0.3 * abs(altitude_ranges(dg.dead_reckon(ds))[0] - gt_alt)
 
 
 def test_fit_reports_zero_without_faults():
@@ -256,7 +259,8 @@ def real(real_03_path):
 
 
 def test_real_03_findings(real):
-    """The findings of /work/helpers/diagnosis_findings.md (numbers of the bootstrap fits)."""
+    """The findings on the real 03 (CONTRIBUTING.md §7; the numbers of the bootstrap fits,
+    as benchmarks/real_data_diagnosis.py prints them)."""
     ds, pairs, vo, ds_c = real
     assert ds.meta["extrinsic_check"]["choice"] == "flip"
     # 153 steps repeat the previous observations exactly: the camera "stands still"
@@ -270,7 +274,7 @@ def test_real_03_findings(real):
                                [rows]))
 
     e_report = med(dg.MotionModel())
-    assert 3.0 < e_report < 3.15  # DESIGN §7: 3.0 px
+    assert 3.0 < e_report < 3.15  # the report's model: 3.07 px
     # the velocities of sample k+1 drive step k -> k+1: a free time offset finds ~ one step
     fit_dt = dg.fit_motion_model(ds_c, vo, ("gyro_bias", "time_offset"))
     assert 0.08 < fit_dt.value("time_offset")[0] < 0.13
@@ -285,8 +289,8 @@ def test_real_03_findings(real):
         gyro_bias=fit.model.gyro_bias)) - 0.5  # both corrections matter
     assert med(fit.model, keep) < 2.0
     # dead-reckoned altitude 264 m -> below 100 m
-    assert dg.altitude_range(dg.dead_reckon(ds)) > 250
-    assert dg.altitude_range(dg.dead_reckon(ds, fit.model)) < 100
+    assert altitude_ranges(dg.dead_reckon(ds))[0] > 250
+    assert altitude_ranges(dg.dead_reckon(ds, fit.model))[0] < 100
     # not supported: a velocity scale or a residual extrinsic rotation beyond ~1%
     full = dg.fit_motion_model(ds_c, vo, ("gyro_bias", "velocity_scale", "extrinsic_rotation"),
                                base=S1)

@@ -40,6 +40,7 @@ __all__ = [
     "left_jacobian_se3",
     "right_jacobian_se3",
     "make_pose",
+    "as_poses",
 ]
 
 _SMALL = 1e-2  # below this angle the series expansions are used (error < 1e-17)
@@ -302,3 +303,51 @@ def right_jacobian_se3(xi) -> np.ndarray:
     so that ``exp((ξ + dξ)^) ≈ exp(ξ^) exp((J_r dξ)^)``."""
     xi = _check(xi, (6,), "right_jacobian_se3")
     return left_jacobian_se3(-xi)
+
+
+# ---------------------------------------------------------------- checked pose arrays
+def as_poses(x, name: str = "poses", n: int | None = None, *, rot_tol: float | None = 1e-3,
+             labels=None) -> np.ndarray:
+    """``x`` as a float (T, 4, 4) array of rigid transforms, checked; the one home of the
+    check "poses are (T, 4, 4), finite, rigid" (callers wrap it in their own error type).
+
+    Checks, in this order: shape (T, 4, 4), or (n, 4, 4) when ``n`` is given; finite values;
+    last rows ``[0 0 0 1]`` (within 1e-9); rotations with ``max|RᵀR - I| <= rot_tol`` and
+    ``det R > 0`` (``rot_tol=None`` skips this; the default 1e-3 accepts poses written with 6
+    significant digits, as KITTI's ground-truth files are). A failure raises
+    :class:`LieShapeError` (a ValueError) with a one-line message naming ``name``, what was
+    expected and what was found, and for a bad pose its index (``"pose i"``, or ``labels[i]``,
+    e.g. the line of a file it was read from).
+
+    >>> as_poses(np.eye(4)[None]).shape
+    (1, 4, 4)
+    >>> as_poses(np.eye(4), "est")  # doctest: +IGNORE_EXCEPTION_DETAIL
+    Traceback (most recent call last):
+    LieShapeError: est: expected poses of shape (T, 4, 4), found shape (4, 4)
+    """
+    x = np.asarray(x, dtype=float)
+    if x.ndim != 3 or x.shape[1:] != (4, 4) or (n is not None and len(x) != n):
+        raise LieShapeError(f"{name}: expected poses of shape ({'T' if n is None else n}, 4, 4), "
+                            f"found shape {x.shape}")
+
+    def at(i) -> str:
+        return f"pose {i}" if labels is None else str(labels[i])
+
+    bad = np.flatnonzero(~np.isfinite(x).all(axis=(1, 2)))
+    if bad.size:
+        raise LieShapeError(f"{name}, {at(bad[0])}: expected finite poses, found NaN or inf")
+    bad = np.flatnonzero(~np.isclose(x[:, 3], [0.0, 0.0, 0.0, 1.0], atol=1e-9).all(axis=1))
+    if bad.size:
+        raise LieShapeError(f"{name}, {at(bad[0])}: expected the last row of every pose to be "
+                            f"[0 0 0 1], found {x[bad[0], 3].tolist()}")
+    if rot_tol is not None:
+        R = x[:, :3, :3]
+        dev = np.abs(np.swapaxes(R, 1, 2) @ R - np.eye(3)).max(axis=(1, 2), initial=0.0)
+        det = np.linalg.det(R)
+        bad = np.flatnonzero((dev > rot_tol) | (det <= 0))
+        if bad.size:
+            i = bad[0]
+            raise LieShapeError(f"{name}, {at(i)}: expected a rotation matrix (RᵀR = I, "
+                                f"det R = +1), found max|RᵀR - I| = {dev[i]:.3g}, "
+                                f"det R = {det[i]:.6g}")
+    return x

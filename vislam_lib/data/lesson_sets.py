@@ -24,7 +24,9 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from .course_files import Dataset, load, save
+from .dataset import Dataset
+from .npz_reader import load
+from .npz_writer import save
 
 __all__ = ["Lesson", "LESSONS", "data_dir", "lesson_path", "load_lesson", "generate_lesson",
            "sha256"]
@@ -67,7 +69,7 @@ def data_dir() -> Path:
     env = os.environ.get("VISLAM_DATA")
     if env:
         return Path(env).expanduser()
-    project = Path(__file__).resolve().parent.parent / "data"
+    project = Path(__file__).resolve().parents[2] / "data"
     if _writable(project):
         return project
     return Path.home() / ".cache" / "vislam"

@@ -1,6 +1,6 @@
 """A stereo visual-inertial simulator with ground truth, in the course's data format.
 
-The model, exactly as the filters assume it (DESIGN §1):
+The model, exactly as the filters assume it (CONTRIBUTING.md §1):
 
 - motion: ``T_{t+1} = T_t exp(τ_t u_t^)`` with ``T = world_T_imu``, ``τ_t = t_{t+1} - t_t`` and
   the true body twist ``u_t = [v_t; ω_t]`` (IMU frame: x forward, y left, z up);
@@ -14,7 +14,7 @@ The model, exactly as the filters assume it (DESIGN §1):
 - tracking: a landmark is one feature track. It starts at a step where it is visible (in
   front of the camera, inside both 1408 x 376 images, depth in 1.5-60 m), is kept while
   visible, and is lost with probability ``dropout`` per step after ``min_track`` steps; it is
-  never seen again after its track ends.
+  never seen again after its track ends (the scene and the tracks: :mod:`.sim_scene`).
 
 >>> ds = simulate(n_steps=50, seed=1)
 >>> ds.n_steps, ds.has_ground_truth
@@ -25,12 +25,15 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from ..core.camera import stereo_matrix
 from ..core.lie import exp_se3, exp_so3, inv_se3, log_se3, log_so3, make_pose
-from .course_files import FLIP, Dataset
+from .dataset import Dataset
+from .extrinsic import FLIP
+from .sim_scene import DEPTH_RANGE, IMAGE_SIZE, Scene, project, structure, tracks, visibility_runs
 
 __all__ = [
     "Faults",
@@ -54,8 +57,6 @@ K_KITTI360 = np.array([[552.554261, 0.0, 682.049453],
                        [0.0, 0.0, 1.0]])
 """Left intrinsics of the course's report (KITTI-360 rectified)."""
 BASELINE = 0.6  # m
-IMAGE_SIZE = (1408, 376)  # width, height (px), KITTI-360 rectified
-DEPTH_RANGE = (1.5, 60.0)  # m, visible depths
 
 DEFAULT_SIGMA_PX = 1.0  # px, each of uL, vL, uR, vR
 DEFAULT_SIGMA_V = 0.3  # m/s, each component of v, each step
@@ -152,25 +153,7 @@ def scenario_poses(scenario: str, n_steps: int, rng, dt: float = 0.1):
     n = n_steps + 1  # one more attitude than steps, for the last twist
     tau = dt + rng.uniform(-0.002, 0.002, n - 1)
     t = np.concatenate([[0.0], np.cumsum(tau)])
-    # segments: (kind, duration, turn angle, target speed)
-    segs, total, kind = [], 0.0, "straight"
-    while total < t[-1] + 30:
-        if kind == "straight":
-            d = rng.uniform(6, 25)
-            segs.append(("straight", d, 0.0, rng.uniform(9, 13)))
-            kind = ("turn" if rng.random() < 0.55 else "curve") if scenario == "urban" \
-                else "straight"
-        elif kind == "turn":
-            d = rng.uniform(5, 7)
-            segs.append(("turn", d, rng.choice([-1, 1]) * rng.uniform(0.45, 0.55) * np.pi,
-                         rng.uniform(5, 7)))
-            kind = "straight"
-        else:
-            d = rng.uniform(6, 15)
-            segs.append(("curve", d, rng.choice([-1, 1]) * rng.uniform(0.1, 0.4),
-                         rng.uniform(8, 11)))
-            kind = "straight"
-        total += d
+    segs = _segments(scenario, t[-1] + 30, rng)
     t0 = np.concatenate([[0.0], np.cumsum([s[1] for s in segs])])
     idx = np.searchsorted(t0, t, side="right") - 1
     dur = np.array([s[1] for s in segs])[idx]
@@ -201,6 +184,30 @@ def scenario_poses(scenario: str, n_steps: int, rng, dt: float = 0.1):
     return stamps, poses, u[:n_steps]
 
 
+def _segments(scenario: str, duration: float, rng) -> list:
+    """The drive as segments ``(kind, duration, turn angle, target speed)`` covering at least
+    ``duration`` s: straight stretches, then (urban) a turn or a curve after each."""
+    segs, total, kind = [], 0.0, "straight"
+    while total < duration:
+        if kind == "straight":
+            d = rng.uniform(6, 25)
+            segs.append(("straight", d, 0.0, rng.uniform(9, 13)))
+            kind = ("turn" if rng.random() < 0.55 else "curve") if scenario == "urban" \
+                else "straight"
+        elif kind == "turn":
+            d = rng.uniform(5, 7)
+            segs.append(("turn", d, rng.choice([-1, 1]) * rng.uniform(0.45, 0.55) * np.pi,
+                         rng.uniform(5, 7)))
+            kind = "straight"
+        else:
+            d = rng.uniform(6, 15)
+            segs.append(("curve", d, rng.choice([-1, 1]) * rng.uniform(0.1, 0.4),
+                         rng.uniform(8, 11)))
+            kind = "straight"
+        total += d
+    return segs
+
+
 def _euler_zyx(yaw, pitch, roll):
     z = np.zeros_like(yaw)
     Rz = exp_so3(np.stack([z, z, yaw], -1))
@@ -209,172 +216,24 @@ def _euler_zyx(yaw, pitch, roll):
     return Rz @ Ry @ Rx
 
 
-# ====================================================================== structure
-@dataclass(frozen=True)
-class _Scene:
-    """Where the landmarks of a drive are (per metre of path, both sides together)."""
-
-    facade_density: float = 30.0  # candidate points per m of path
-    facade_lateral: tuple = (6.0, 25.0)  # m, facade distance from the path, per block
-    facade_block: tuple = (15.0, 60.0)  # m, length of a block of constant facade distance
-    facade_gap: float = 0.15  # probability that a block has no facade (a side street)
-    facade_height: tuple = (-1.0, 12.0)  # m relative to the IMU
-    pole_rate: float = 0.08  # poles per m of path
-    pole_lateral: tuple = (3.5, 7.0)
-    pole_points: int = 4
-    pole_height: tuple = (-1.0, 5.0)
-    far_density: float = 6.0  # candidate points per m
-    far_lateral: tuple = (25.0, 45.0)
-    far_height: tuple = (0.0, 25.0)
-    clearance: float = 3.0  # m, no landmark closer than this to the path (horizontally)
-
-
-def _structure(poses, arc, rng, scene: _Scene):
-    """Candidate landmarks (N, 3) world and their arc positions (N,) along the path."""
-    L = arc[-1]
-    pts, s_all = [], []
-
-    def place(s, lateral, height):
-        k = np.clip(np.searchsorted(arc, s), 0, len(arc) - 1)
-        P = poses[k]
-        fwd = P[:, :3, 0]
-        fwd = fwd / np.linalg.norm(fwd, axis=1, keepdims=True)
-        left = np.stack([-fwd[:, 1], fwd[:, 0], np.zeros(len(s))], axis=1)
-        left /= np.linalg.norm(left, axis=1, keepdims=True)
-        up = np.array([0.0, 0.0, 1.0])
-        p = P[:, :3, 3] + (s - arc[k])[:, None] * fwd + lateral[:, None] * left \
-            + height[:, None] * up
-        pts.append(p)
-        s_all.append(s)
-
-    for side in (-1.0, 1.0):  # facades: blocks of constant distance, with gaps
-        edges = [-20.0]
-        while edges[-1] < L + 80:
-            edges.append(edges[-1] + rng.uniform(*scene.facade_block))
-        edges = np.array(edges)
-        dist = rng.uniform(*scene.facade_lateral, len(edges) - 1)
-        gap = rng.random(len(edges) - 1) < scene.facade_gap
-        n = rng.poisson(scene.facade_density / 2 * (edges[-1] - edges[0]))
-        s = rng.uniform(edges[0], edges[-1], n)
-        b = np.searchsorted(edges, s, side="right") - 1
-        keep = ~gap[b]
-        s, b = s[keep], b[keep]
-        lateral = side * (dist[b] + rng.normal(0.0, 0.4, len(s)))
-        place(s, lateral, rng.uniform(*scene.facade_height, len(s)))
-    n_poles = rng.poisson(scene.pole_rate * (L + 100))
-    s_pole = rng.uniform(-20, L + 80, n_poles)
-    lat_pole = rng.choice([-1.0, 1.0], n_poles) * rng.uniform(*scene.pole_lateral, n_poles)
-    k = scene.pole_points
-    place(np.repeat(s_pole, k), np.repeat(lat_pole, k),
-          rng.uniform(*scene.pole_height, n_poles * k))
-    n_far = rng.poisson(scene.far_density * (L + 100))
-    s_far = rng.uniform(-20, L + 80, n_far)
-    place(s_far, rng.choice([-1.0, 1.0], n_far) * rng.uniform(*scene.far_lateral, n_far),
-          rng.uniform(*scene.far_height, n_far))
-    pts, s_all = np.concatenate(pts), np.concatenate(s_all)
-    # keep the road clear: no point within `clearance` of the driven path
-    from scipy.spatial import cKDTree
-
-    d, _ = cKDTree(poses[:, :2, 3]).query(pts[:, :2])
-    ok = d >= scene.clearance
-    return pts[ok], s_all[ok]
-
-
-def _project(cam_T_world, steps, pts, K_s):
-    """Stereo pixels (n, 4) and depth (n,) of points pts (n, 3) seen at steps (n,)."""
-    G = cam_T_world[steps]
-    q = np.einsum("nij,nj->ni", G[:, :3, :3], pts) + G[:, :3, 3]
-    depth = q[:, 2]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        x, y = q[:, 0] / depth, q[:, 1] / depth
-        fb = -K_s[2, 3]  # fsu·b
-        uL = K_s[0, 0] * x + K_s[0, 2]
-        vL = K_s[1, 1] * y + K_s[1, 2]
-        uR = uL - fb / depth
-    return np.stack([uL, vL, uR, vL], axis=1), depth
-
-
-def _visible(z, depth):
-    W, H = IMAGE_SIZE
-    return ((depth >= DEPTH_RANGE[0]) & (depth <= DEPTH_RANGE[1])
-            & (z[:, 0] >= 0) & (z[:, 0] < W) & (z[:, 2] >= 0) & (z[:, 2] < W)
-            & (z[:, 1] >= 0) & (z[:, 1] < H))
-
-
-def _visibility_runs(cam_T_world, arc, pts, s_pts, K_s, back=75.0, ahead=15.0,
-                     chunk=4000):
-    """For each candidate, its longest run of consecutive visible steps.
-
-    Returns (first_step (N,), length (N,)), length 0 when never visible. Only the steps whose
-    arc position is within ``[s - back, s + ahead]`` of the point's are tested."""
-    N = len(pts)
-    lo = np.searchsorted(arc, s_pts - back)
-    hi = np.searchsorted(arc, s_pts + ahead, side="right")
-    first = np.zeros(N, np.int64)
-    length = np.zeros(N, np.int64)
-    for c0 in range(0, N, chunk):
-        c1 = min(N, c0 + chunk)
-        cnt = np.maximum(hi[c0:c1] - lo[c0:c1], 0)
-        tot = int(cnt.sum())
-        if tot == 0:
-            continue
-        cand = np.repeat(np.arange(c0, c1), cnt)
-        offs = np.concatenate([[0], np.cumsum(cnt)[:-1]])
-        steps = lo[cand] + (np.arange(tot) - np.repeat(offs, cnt))
-        z, depth = _project(cam_T_world, steps, pts[cand], K_s)
-        vis = _visible(z, depth)
-        same_prev = np.concatenate([[False], cand[1:] == cand[:-1]])
-        same_next = np.concatenate([cand[1:] == cand[:-1], [False]])
-        prev_vis = np.concatenate([[False], vis[:-1]]) & same_prev
-        next_vis = np.concatenate([vis[1:], [False]]) & same_next
-        starts = np.nonzero(vis & ~prev_vis)[0]
-        ends = np.nonzero(vis & ~next_vis)[0]
-        if len(starts) == 0:
-            continue
-        run_len = ends - starts + 1
-        run_cand = cand[starts]
-        order = np.lexsort((-run_len, run_cand))  # per candidate, longest (then first) run
-        run_cand, run_len, run_start = run_cand[order], run_len[order], steps[starts][order]
-        u, i = np.unique(run_cand, return_index=True)
-        first[u] = run_start[i]
-        length[u] = run_len[i]
-    return first, length
-
-
-def _tracks(first, length, n_steps, rng, new_tracks, dropout, min_track):
-    """Choose the feature tracks: about ``new_tracks`` new ones per step among the candidates.
-
-    Each usable candidate (visible for ≥ min_track steps) gets a start step uniform in its
-    visible run and a length ``min_track - 1 + Geometric(dropout)`` cut at the end of the run;
-    at each step a Poisson(new_tracks) number of the candidates starting there is kept.
-    Returns (candidate index, start, length) of the kept tracks, ordered by start."""
-    # a candidate already visible at step 0 may have been tracked since before the drive
-    # starts: its run is extended back by `lead` steps, and tracks are cut at step 0
-    lead = 4 * int(np.ceil(1 / dropout))
-    ok = np.nonzero((length >= min_track) | ((first == 0) & (length > 0)))[0]
-    f, n = first[ok].copy(), length[ok].copy()
-    f[f == 0] -= lead
-    n[f < 0] += lead
-    start = f + np.floor(rng.random(len(ok)) * np.maximum(n - min_track + 1, 1)).astype(np.int64)
-    want = min_track - 1 + rng.geometric(dropout, len(ok))
-    L = np.minimum(want, f + n - start)
-    tie = rng.random(len(ok))
-    order = np.lexsort((tie, start))
-    ok, start, L = ok[order], start[order], L[order]
-    slot = np.clip(start + lead, 0, n_steps + lead - 1)  # steps -lead .. n_steps-1
-    counts = np.bincount(slot, minlength=n_steps + lead)
-    bounds = np.concatenate([[0], np.cumsum(counts)])
-    rank = np.arange(len(start)) - bounds[slot]
-    quota = rng.poisson(new_tracks, n_steps + lead)
-    keep = (start < n_steps) & (rank < quota[slot])
-    cut = np.maximum(-start, 0)  # steps before the drive
-    L = L - cut
-    start = start + cut
-    keep &= L >= min_track
-    return ok[keep], start[keep], L[keep]
-
 
 # ====================================================================== simulate
+class _Streams(NamedTuple):
+    """The independent random streams of one seed, in the order they are spawned."""
+
+    traj: np.random.Generator
+    struct: np.random.Generator
+    track: np.random.Generator
+    pix: np.random.Generator
+    out: np.random.Generator
+    vel: np.random.Generator
+
+    @classmethod
+    def of(cls, seed) -> _Streams:
+        ss = np.random.SeedSequence(int(seed))
+        return cls(*(np.random.default_rng(s) for s in ss.spawn(6)))
+
+
 def simulate(scenario: str = "urban", n_steps: int | None = 1000, seed: int = 0,
              sigma_px: float = DEFAULT_SIGMA_PX, sigma_v: float = DEFAULT_SIGMA_V,
              sigma_w: float = DEFAULT_SIGMA_W, outlier_rate: float = 0.0,
@@ -403,61 +262,94 @@ def simulate(scenario: str = "urban", n_steps: int | None = 1000, seed: int = 0,
     structure, the tracks, the pixel noise, the outliers and the velocity noise, so changing
     one noise level leaves the rest of the drive unchanged."""
     faults = faults or Faults()
+    _check_arguments(outlier_rate, dropout, sigma_px, sigma_v, sigma_w)
+    rng = _Streams.of(seed)
+    stamps, gt, u, source = _ground_truth(scenario, n_steps, trajectory, time_stamps, dt,
+                                          rng.traj)
+    T = len(stamps)
+    E_true = imu_T_cam_kitti360()
+    K_s = stereo_matrix(K_KITTI360, BASELINE)
+    cam_T_world = inv_se3(E_true) @ inv_se3(gt)  # (T, 4, 4)
+    landmarks, start, L = _feature_tracks(gt, cam_T_world, K_s, rng, new_tracks, dropout,
+                                          min_track)
+    obs_step, obs_landmark = _observation_rows(start, L)
+    z_true, _ = project(cam_T_world, obs_step, landmarks[obs_landmark], K_s)
+    z = z_true + sigma_px * rng.pix.standard_normal(z_true.shape)
+    z, outlier = _wrong_associations(z, z_true, obs_step, T, outlier_rate, sigma_px, rng.out)
+    z = z.astype(np.float32).astype(np.float64)  # what the file stores
+    v, w = _measured_velocities(u, stamps, faults, sigma_v, sigma_w, rng.vel)
+    meta = _meta(source=source, seed=seed, stamps=stamps, sigma_px=sigma_px, sigma_v=sigma_v,
+                 sigma_w=sigma_w, outlier_rate=outlier_rate, dropout=dropout,
+                 min_track=min_track, new_tracks=new_tracks, flip_extrinsic=flip_extrinsic,
+                 faults=faults, E_true=E_true)
+    stored_E = FLIP @ E_true if flip_extrinsic else E_true
+    return Dataset(time_stamps=stamps, obs_step=obs_step.astype(np.int64),
+                   obs_landmark=obs_landmark.astype(np.int64), obs_z=z,
+                   n_landmarks=len(landmarks), linear_velocity=v, angular_velocity=w,
+                   K=K_KITTI360.copy(), b=BASELINE, imu_T_cam=stored_E, gt_poses=gt,
+                   gt_landmarks=landmarks, meta=meta, name=name or f"sim-{source}-{seed}",
+                   gt_outlier=outlier)
+
+
+def _check_arguments(outlier_rate, dropout, sigma_px, sigma_v, sigma_w) -> None:
     if not 0 <= outlier_rate < 1:
         raise ValueError(f"simulate: outlier_rate must be in [0, 1), got {outlier_rate}")
     if not 0 < dropout <= 1:
         raise ValueError(f"simulate: dropout must be in (0, 1], got {dropout}")
     if min(sigma_px, sigma_v, sigma_w) < 0:
         raise ValueError("simulate: noise standard deviations must be >= 0")
-    ss = np.random.SeedSequence(int(seed))
-    r_traj, r_struct, r_track, r_pix, r_out, r_vel = (np.random.default_rng(s)
-                                                      for s in ss.spawn(6))
+
+
+def _ground_truth(scenario, n_steps, trajectory, time_stamps, dt, rng):
+    """Time stamps (T,), poses (T, 4, 4), true twists (T, 6) and the source's name: a built-in
+    scenario, or the given trajectory re-integrated from its twists."""
     if trajectory is None:
         if n_steps is None or n_steps < 2:
             raise ValueError(f"simulate: n_steps must be >= 2, got {n_steps}")
-        stamps, gt, u = scenario_poses(scenario, int(n_steps), r_traj, dt)
-        source = scenario
-    else:
-        P = np.asarray(trajectory, dtype=float)
-        if P.ndim != 3 or P.shape[1:] != (4, 4) or len(P) < 2:
-            raise ValueError(f"simulate: trajectory must be (T, 4, 4) poses with T >= 2, "
-                             f"got shape {P.shape}")
-        stamps = (1.5e9 + dt * np.arange(len(P)) if time_stamps is None
-                  else np.asarray(time_stamps, dtype=float).reshape(-1))
-        if stamps.shape != (len(P),) or not (np.diff(stamps) > 0).all():
-            raise ValueError("simulate: time_stamps must be (T,) and strictly increasing")
-        T_use = len(P) if n_steps is None else min(int(n_steps), len(P))
-        P, stamps = P[:T_use], stamps[:T_use]
-        u = twists_from_poses(P, stamps)
-        gt = integrate(P[0], u, np.diff(stamps))
-        source = "trajectory"
-    T = len(stamps)
-    E_true = imu_T_cam_kitti360()
-    K_s = stereo_matrix(K_KITTI360, BASELINE)
-    cam_T_world = inv_se3(E_true) @ inv_se3(gt)  # (T, 4, 4)
+        stamps, gt, u = scenario_poses(scenario, int(n_steps), rng, dt)
+        return stamps, gt, u, scenario
+    P = np.asarray(trajectory, dtype=float)
+    if P.ndim != 3 or P.shape[1:] != (4, 4) or len(P) < 2:
+        raise ValueError(f"simulate: trajectory must be (T, 4, 4) poses with T >= 2, "
+                         f"got shape {P.shape}")
+    stamps = (1.5e9 + dt * np.arange(len(P)) if time_stamps is None
+              else np.asarray(time_stamps, dtype=float).reshape(-1))
+    if stamps.shape != (len(P),) or not (np.diff(stamps) > 0).all():
+        raise ValueError("simulate: time_stamps must be (T,) and strictly increasing")
+    T_use = len(P) if n_steps is None else min(int(n_steps), len(P))
+    P, stamps = P[:T_use], stamps[:T_use]
+    u = twists_from_poses(P, stamps)
+    return stamps, integrate(P[0], u, np.diff(stamps)), u, "trajectory"
 
-    # ------------------------------------------------ landmarks and tracks
+
+def _feature_tracks(gt, cam_T_world, K_s, rng: _Streams, new_tracks, dropout, min_track):
+    """The scene along the path and the feature tracks chosen in it: landmarks (M, 3) world
+    (landmark j = track j, numbered by start step), start steps (M,) and lengths (M,)."""
+    T = len(gt)
     arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(gt[:, :3, 3], axis=0),
                                                           axis=1))])
-    pts, s_pts = _structure(gt, arc, r_struct, _Scene())
-    first, length = _visibility_runs(cam_T_world, arc, pts, s_pts, K_s)
-    cand, start, L = _tracks(first, length, T, r_track, new_tracks, dropout, min_track)
-    landmarks = pts[cand]  # landmark j = track j, numbered by start step
-    M = len(cand)
-    if M == 0:
+    pts, s_pts = structure(gt, arc, rng.struct, Scene())
+    first, length = visibility_runs(cam_T_world, arc, pts, s_pts, K_s)
+    cand, start, L = tracks(first, length, T, rng.track, new_tracks, dropout, min_track)
+    if len(cand) == 0:
         raise ValueError(f"simulate: no landmark is tracked in {T} steps (a track lasts at "
                          f"least min_track = {min_track} steps); simulate more steps")
-    rep = np.repeat(np.arange(M), L)
+    return pts[cand], start, L
+
+
+def _observation_rows(start, L):
+    """(obs_step, obs_landmark) of every step of every track, sorted by step, then landmark."""
+    rep = np.repeat(np.arange(len(L)), L)
     offs = np.concatenate([[0], np.cumsum(L)[:-1]])
     step = start[rep] + (np.arange(int(L.sum())) - np.repeat(offs, L))
     order = np.lexsort((rep, step))
-    obs_step, obs_landmark = step[order], rep[order]
-    z_true, _ = _project(cam_T_world, obs_step, landmarks[obs_landmark], K_s)
-    z = z_true + sigma_px * r_pix.standard_normal(z_true.shape)
+    return step[order], rep[order]
 
-    # ------------------------------------------------ wrong associations
-    n_obs = len(obs_step)
-    outlier = r_out.random(n_obs) < outlier_rate
+
+def _wrong_associations(z, z_true, obs_step, T, outlier_rate, sigma_px, rng):
+    """Replace a fraction ``outlier_rate`` of the observations by the noisy pixels of another
+    landmark seen at the same step. Returns the pixels and the (n,) bool outlier mask."""
+    outlier = rng.random(len(obs_step)) < outlier_rate
     if outlier.any():
         starts = np.searchsorted(obs_step, np.arange(T + 1))
         cnt = (starts[1:] - starts[:-1])[obs_step]
@@ -465,25 +357,33 @@ def simulate(scenario: str = "urban", n_steps: int | None = 1000, seed: int = 0,
         outlier[:] = False
         outlier[rows] = True
         s0 = starts[obs_step[rows]]
-        shift = 1 + np.floor(r_out.random(len(rows)) * (cnt[rows] - 1)).astype(np.int64)
+        shift = 1 + np.floor(rng.random(len(rows)) * (cnt[rows] - 1)).astype(np.int64)
         other = s0 + (rows - s0 + shift) % cnt[rows]
-        z[rows] = z_true[other] + sigma_px * r_out.standard_normal((len(rows), 4))
-    z = z.astype(np.float32).astype(np.float64)  # what the file stores
+        z[rows] = z_true[other] + sigma_px * rng.standard_normal((len(rows), 4))
+    return z, outlier
 
-    # ------------------------------------------------ measured velocities
+
+def _measured_velocities(u, stamps, faults: Faults, sigma_v, sigma_w, rng):
+    """(T, 3) v and (T, 3) ω as the sensors report them: the true twists with the
+    :class:`Faults` applied, plus noise (v's draws first, then ω's)."""
+    T = len(stamps)
     u_meas = u.copy()
     if faults.time_offset:
         ts = stamps + faults.time_offset
         u_meas = np.stack([np.interp(ts, stamps, u[:, i]) for i in range(6)], axis=1)
-    v = faults.velocity_scale * u_meas[:, :3] + sigma_v * r_vel.standard_normal((T, 3))
+    v = faults.velocity_scale * u_meas[:, :3] + sigma_v * rng.standard_normal((T, 3))
     w = (u_meas[:, 3:] @ exp_so3(np.asarray(faults.omega_rotation, float)).T
-         + np.asarray(faults.gyro_bias, float) + sigma_w * r_vel.standard_normal((T, 3)))
+         + np.asarray(faults.gyro_bias, float) + sigma_w * rng.standard_normal((T, 3)))
+    return v, w
 
-    stored_E = FLIP @ E_true if flip_extrinsic else E_true
+
+def _meta(*, source, seed, stamps, sigma_px, sigma_v, sigma_w, outlier_rate, dropout,
+          min_track, new_tracks, flip_extrinsic, faults: Faults, E_true) -> dict:
+    """The simulator's parameters, as stored in the file's ``meta_json``."""
     tau_med = float(np.median(np.diff(stamps)))
-    meta = {
+    return {
         "generator": "vislam_lib.data.sim.simulate",
-        "scenario": source, "seed": int(seed), "n_steps": int(T),
+        "scenario": source, "seed": int(seed), "n_steps": len(stamps),
         "sigma_px": float(sigma_px), "sigma_v": float(sigma_v), "sigma_w": float(sigma_w),
         "W_diag": [float(tau_med**2 * sigma_v**2)] * 3 + [float(tau_med**2 * sigma_w**2)] * 3,
         "outlier_rate": float(outlier_rate), "dropout": float(dropout),
@@ -492,8 +392,3 @@ def simulate(scenario: str = "urban", n_steps: int | None = 1000, seed: int = 0,
         "true_imu_T_cam": np.round(E_true, 12).tolist(),
         "image_size": list(IMAGE_SIZE), "depth_range": list(DEPTH_RANGE),
     }
-    return Dataset(time_stamps=stamps, obs_step=obs_step.astype(np.int64),
-                   obs_landmark=obs_landmark.astype(np.int64), obs_z=z, n_landmarks=int(M),
-                   linear_velocity=v, angular_velocity=w, K=K_KITTI360.copy(), b=BASELINE,
-                   imu_T_cam=stored_E, gt_poses=gt, gt_landmarks=landmarks, meta=meta,
-                   name=name or f"sim-{source}-{seed}", gt_outlier=outlier)

@@ -1,4 +1,4 @@
-"""Trajectory files in the TUM and KITTI formats (DESIGN §4), the two that evo reads.
+"""Trajectory files in the TUM and KITTI formats (CONTRIBUTING.md §4), the two that evo reads.
 
 - TUM: one pose per line, ``t x y z qx qy qz qw`` (quaternion scalar-last, world_T_body),
   ``#`` starts a comment line; columns separated by white space.
@@ -21,6 +21,8 @@ import os
 from typing import NamedTuple
 
 import numpy as np
+
+from ..core.lie import LieShapeError, as_poses
 
 __all__ = [
     "Trajectory",
@@ -113,15 +115,15 @@ def _is_float(x: str) -> bool:
     return True
 
 
-def _check_poses(poses, where: str) -> np.ndarray:
-    poses = np.asarray(poses, dtype=float)
-    if poses.ndim != 3 or poses.shape[1:] != (4, 4):
-        raise TrajectoryFileError(f"{where}: expected poses of shape (T, 4, 4), got {poses.shape}")
-    if not np.all(np.isfinite(poses)):
-        raise TrajectoryFileError(f"{where}: expected finite poses, found NaN or inf")
-    if not np.allclose(poses[:, 3], [0.0, 0.0, 0.0, 1.0]):
-        raise TrajectoryFileError(f"{where}: expected the last row of every pose to be [0 0 0 1]")
-    return poses
+def _check_poses(poses, where: str, rot_tol: float | None = ROT_TOL, lines=None) -> np.ndarray:
+    """:func:`vislam_lib.core.lie.as_poses` with this module's error: (T, 4, 4), finite, last
+    rows [0 0 0 1], rotations within ``rot_tol`` (None: not checked); a bad pose is named by
+    its line of the file when ``lines`` is given."""
+    labels = None if lines is None else [f"line {n}" for n in lines]
+    try:
+        return as_poses(poses, where, rot_tol=rot_tol, labels=labels)
+    except LieShapeError as err:
+        raise TrajectoryFileError(str(err)) from None
 
 
 def _check_times(times, n: int, where: str) -> np.ndarray:
@@ -177,27 +179,12 @@ def write_tum(path, times, poses, precision: int = 17) -> None:
 
     poses = _check_poses(poses, str(path))
     times = _check_times(times, len(poses), str(path))
-    _check_rotations(poses, str(path), ROT_TOL)
     q = Rotation.from_matrix(poses[:, :3, :3]).as_quat()  # [qx, qy, qz, qw]
     mat = np.column_stack([times, poses[:, :3, 3], q])
     np.savetxt(path, mat, fmt=_fmt(precision), delimiter=" ")
 
 
 # ---------------------------------------------------------------- KITTI
-def _check_rotations(poses: np.ndarray, where: str, rot_tol: float, lines=None) -> None:
-    R = poses[:, :3, :3]
-    dev = np.abs(np.swapaxes(R, 1, 2) @ R - np.eye(3)).max(axis=(1, 2))
-    det = np.linalg.det(R)
-    bad = np.flatnonzero((dev > rot_tol) | (det <= 0))
-    if bad.size:
-        i = bad[0]
-        at = f", line {lines[i]}" if lines is not None else f", pose {i}"
-        raise TrajectoryFileError(
-            f"{where}{at}: expected a rotation matrix (RᵀR = I, det R = +1), "
-            f"found max|RᵀR - I| = {dev[i]:.3g}, det R = {det[i]:.6g}"
-        )
-
-
 def read_kitti(path, times=None, rot_tol: float = ROT_TOL) -> Trajectory:
     """Read a KITTI pose file (12 numbers a line, row-major 3x4 world_T_body).
 
@@ -207,7 +194,7 @@ def read_kitti(path, times=None, rot_tol: float = ROT_TOL) -> Trajectory:
     poses = np.zeros((len(mat), 4, 4))
     poses[:, :3, :] = mat.reshape(-1, 3, 4)
     poses[:, 3, 3] = 1.0
-    _check_rotations(poses, str(path), rot_tol, lines)
+    poses = _check_poses(poses, str(path), rot_tol, lines)
     if times is None:
         times = np.arange(len(poses), dtype=float)
     times = _check_times(times, len(poses), str(path))
@@ -216,7 +203,7 @@ def read_kitti(path, times=None, rot_tol: float = ROT_TOL) -> Trajectory:
 
 def write_kitti(path, poses, precision: int = 17) -> None:
     """Write (T, 4, 4) world_T_body poses as a KITTI file (the time stamps are lost)."""
-    poses = _check_poses(poses, str(path))
+    poses = _check_poses(poses, str(path), rot_tol=None)
     np.savetxt(path, poses[:, :3, :].reshape(-1, 12), fmt=_fmt(precision), delimiter=" ")
 
 

@@ -1,7 +1,8 @@
-"""What the real course file 03 needs beyond the report's model (issue 10), as data fixes.
+"""What the real course file 03 needs beyond the report's model, as data fixes.
 
-``vislam_lib.experiments.diagnose`` measures four faults of the real 03 from its stereo observations
-(benchmarks/real_data_diagnosis.py prints the evidence):
+:mod:`vislam_lib.experiments.diagnose` measures four faults and one unphysical input of the
+real 03 from its stereo observations (``benchmarks/real_data_diagnosis.py`` prints the
+evidence, CONTRIBUTING.md §7 sums it up):
 
 A. repeated frames: at 153 of 1009 steps every tracked landmark keeps exactly the pixels of
    the step before; the camera did not move there, while the velocities say 1.3 m;
