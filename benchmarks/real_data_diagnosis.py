@@ -172,7 +172,7 @@ def diagnose(ds_raw, bootstrap: int, truth: dict | None = None, reprojection: bo
             f"{v:+.4f}±{s:.4f}" for v, s in (f.value(lab) for lab in f.labels))))
     print("  gyro bias by quarter of the drive (best model):\n    " + "\n    ".join(seg))
     if ds_raw.has_ground_truth:
-        print(f"  ground truth altitude range {dg.altitude_range(ds_raw.gt_poses):.1f} m")
+        print(f"  ground truth altitude range {altitude_ranges(ds_raw.gt_poses)[0]:.1f} m")
     print(f"  took {time.perf_counter() - t0:.1f} s")
     return fits
 
