@@ -14,69 +14,11 @@ of the user's input raise :class:`MetricsError` (a ValueError); :func:`check_pos
 :func:`check_pose_pair` are the checks of a pose array the metrics share.
 """
 
-from .checks import MetricsError, check_pose_pair, check_poses
-from .consistency import (
-    GATE_CHI2_4,
-    anees,
-    mahalanobis_sq,
-    nees,
-    nees_band,
-    nis,
-    nis_gate,
-    pose_error,
-    truncated_chi2_pdf,
-)
-from .maps import altitude_ranges, map_rmse, plane_residual, real_data_figures
-from .trajectory import (
-    KITTI_LENGTHS,
-    ATEResult,
-    ErrorStats,
-    Evaluation,
-    KittiResult,
-    RPEResult,
-    align_trajectory,
-    associate,
-    ate,
-    evaluate,
-    kitti_segment_errors,
-    rpe,
-    rpe_pairs,
-    umeyama,
-)
+# each part names its public names once, in its __all__; this package re-exports them all
+from . import checks, consistency, maps, trajectory
+from .checks import *  # noqa: F403
+from .consistency import *  # noqa: F403
+from .maps import *  # noqa: F403
+from .trajectory import *  # noqa: F403
 
-__all__ = [
-    # checks
-    "MetricsError",
-    "check_poses",
-    "check_pose_pair",
-    # trajectory accuracy
-    "KITTI_LENGTHS",
-    "ErrorStats",
-    "ATEResult",
-    "RPEResult",
-    "KittiResult",
-    "umeyama",
-    "align_trajectory",
-    "ate",
-    "rpe_pairs",
-    "rpe",
-    "kitti_segment_errors",
-    "associate",
-    "Evaluation",
-    "evaluate",
-    # consistency
-    "GATE_CHI2_4",
-    "mahalanobis_sq",
-    "pose_error",
-    "nees",
-    "nis",
-    "anees",
-    "nees_band",
-    "nis_gate",
-    "truncated_chi2_pdf",
-    # maps and flatness
-    "map_rmse",
-    "plane_residual",
-    "altitude_ranges",
-    "real_data_figures",
-]
+__all__ = [*checks.__all__, *trajectory.__all__, *consistency.__all__, *maps.__all__]
