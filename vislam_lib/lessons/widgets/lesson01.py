@@ -6,6 +6,7 @@ import numpy as np
 
 from ...core.lie import exp_se3
 from .. import figures
+from .common import explorer_box, redraw
 
 __all__ = ["draw_twist", "twist_explorer"]
 
@@ -45,7 +46,6 @@ def twist_explorer(v=(0.5, 0.0, 0.3), w=(0.0, 0.0, 1.0), tau: float = 4.5, draw=
 
     Returns an ``ipywidgets.VBox``: the sliders in two columns, ``τ`` below, then the figure."""
     import ipywidgets as ipw
-    from IPython.display import display
 
     def slider(name, value, lo, hi):
         return ipw.FloatSlider(value=float(value), min=lo, max=hi, step=0.05, description=name,
@@ -56,15 +56,8 @@ def twist_explorer(v=(0.5, 0.0, 0.3), w=(0.0, 0.0, 1.0), tau: float = 4.5, draw=
     controls["tau"] = slider("τ", tau, 0.0, round(2 * np.pi, 2))
 
     def show(vx, vy, vz, wx, wy, wz, tau):
-        if draw is not None:
-            return draw((vx, vy, vz), (wx, wy, wz), tau)
-        import matplotlib.pyplot as plt
+        return redraw(draw, draw_twist, (vx, vy, vz), (wx, wy, wz), tau)
 
-        fig = draw_twist((vx, vy, vz), (wx, wy, wz), tau)
-        display(fig)
-        plt.close(fig)
-
-    out = ipw.interactive_output(show, controls)
     columns = ipw.HBox([ipw.VBox([controls[f"v{c}"] for c in "xyz"]),
                         ipw.VBox([controls[f"w{c}"] for c in "xyz"])])
-    return ipw.VBox([columns, controls["tau"], out])
+    return explorer_box(show, controls, rows=[columns, controls["tau"]])

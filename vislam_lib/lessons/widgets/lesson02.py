@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from .. import figures
+from .common import explorer_box, redraw
 
 __all__ = ["draw_prediction", "prediction_explorer"]
 
@@ -55,7 +56,6 @@ def prediction_explorer(ds, w_scale: float = 1.0, every: int = 1, draw=None):
     samples) that redraw ``draw_prediction(ds, ...)`` on release. ``draw`` replaces the
     drawing callback (for tests). Returns an ``ipywidgets.VBox``: the sliders, then the figure."""
     import ipywidgets as ipw
-    from IPython.display import display
 
     controls = {
         "w_scale": ipw.FloatLogSlider(value=float(w_scale), base=10, min=-2, max=2, step=0.25,
@@ -66,13 +66,6 @@ def prediction_explorer(ds, w_scale: float = 1.0, every: int = 1, draw=None):
     }
 
     def show(w_scale, every):
-        if draw is not None:
-            return draw(ds, w_scale, every)
-        import matplotlib.pyplot as plt
+        return redraw(draw, draw_prediction, ds, w_scale, every)
 
-        fig = draw_prediction(ds, w_scale, every)
-        display(fig)
-        plt.close(fig)
-
-    out = ipw.interactive_output(show, controls)
-    return ipw.VBox([ipw.HBox([controls["w_scale"], controls["every"]]), out])
+    return explorer_box(show, controls)

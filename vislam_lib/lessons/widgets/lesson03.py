@@ -7,6 +7,7 @@ import numpy as np
 
 from ...experiments.map_history import MapHistory
 from .. import figures
+from .common import explorer_box, redraw
 
 __all__ = ["draw_map_step", "map_explorer"]
 
@@ -50,7 +51,6 @@ def map_explorer(history: MapHistory, step: int = 100, half_width: float = 40.0,
     redraws ``draw_map_step(history, step, half_width)`` on release. ``draw`` replaces the
     drawing callback (for tests). Returns an ``ipywidgets.VBox``: the sliders, then the figure."""
     import ipywidgets as ipw
-    from IPython.display import display
 
     controls = {
         "step": ipw.IntSlider(value=int(step), min=0, max=history.n_steps - 1, step=1,
@@ -62,13 +62,6 @@ def map_explorer(history: MapHistory, step: int = 100, half_width: float = 40.0,
     }
 
     def show(step, half_width):
-        if draw is not None:
-            return draw(history, step, half_width)
-        import matplotlib.pyplot as plt
+        return redraw(draw, draw_map_step, history, step, half_width)
 
-        fig = draw_map_step(history, step, half_width)
-        display(fig)
-        plt.close(fig)
-
-    out = ipw.interactive_output(show, controls)
-    return ipw.VBox([ipw.HBox(list(controls.values())), out])
+    return explorer_box(show, controls)

@@ -12,6 +12,7 @@ from ...experiments.slam_reruns import (
     scaled_noise,
 )
 from .. import figures
+from .common import explorer_box, redraw
 
 __all__ = ["draw_slam_rerun", "slam_noise_explorer"]
 
@@ -67,7 +68,6 @@ def slam_noise_explorer(ds, sigma_px: float = 1.0, v_scale: float = 1.0,
     ``draw_slam_rerun`` on release (keep ``ds`` small: a subsample of a lesson dataset).
     ``draw`` replaces the drawing callback (for tests). Returns an ``ipywidgets.VBox``."""
     import ipywidgets as ipw
-    from IPython.display import display
 
     def log_slider(value, description):
         return ipw.FloatLogSlider(value=float(value), base=10, min=-1, max=1, step=0.1,
@@ -83,13 +83,6 @@ def slam_noise_explorer(ds, sigma_px: float = 1.0, v_scale: float = 1.0,
     }
 
     def show(sigma_px, v_scale, w_scale):
-        if draw is not None:
-            return draw(ds, sigma_px, v_scale, w_scale)
-        import matplotlib.pyplot as plt
+        return redraw(draw, draw_slam_rerun, ds, sigma_px, v_scale, w_scale)
 
-        fig = draw_slam_rerun(ds, sigma_px, v_scale, w_scale)
-        display(fig)
-        plt.close(fig)
-
-    out = ipw.interactive_output(show, controls)
-    return ipw.VBox([ipw.HBox(list(controls.values())), out])
+    return explorer_box(show, controls)

@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from ...core.metrics import anees, nees_band
+from .common import explorer_box, redraw
 
 __all__ = ["NEES_BLOCKS", "draw_nees_runs", "nees_explorer"]
 
@@ -56,7 +57,6 @@ def nees_explorer(mc: dict, labels: dict | None = None, run: int = 0, block: str
     ``draw_nees_runs(mc, run, block, labels)`` on release. ``draw`` replaces the drawing
     callback (for tests). Returns an ``ipywidgets.VBox``: the controls, then the figure."""
     import ipywidgets as ipw
-    from IPython.display import display
 
     n_runs = len(np.asarray(mc[next(iter(labels or mc))]["nees"]))
     controls = {
@@ -67,13 +67,6 @@ def nees_explorer(mc: dict, labels: dict | None = None, run: int = 0, block: str
     }
 
     def show(run, block):
-        if draw is not None:
-            return draw(mc, run, block, labels)
-        import matplotlib.pyplot as plt
+        return redraw(draw, draw_nees_runs, mc, run, block, labels)
 
-        fig = draw_nees_runs(mc, run, block, labels)
-        display(fig)
-        plt.close(fig)
-
-    out = ipw.interactive_output(show, controls)
-    return ipw.VBox([ipw.HBox(list(controls.values())), out])
+    return explorer_box(show, controls)

@@ -3,8 +3,11 @@
 
 from __future__ import annotations
 
+from functools import partial
+
 from ...experiments.slam_reruns import rerun_bias_filter
 from .. import figures
+from .common import explorer_box, redraw
 
 __all__ = ["draw_bias_filter", "bias_explorer"]
 
@@ -43,7 +46,6 @@ def bias_explorer(ds, truth=None, bias_walk: float = 1e-4, bias_prior_std: float
     (0.1 .. 100 mrad/s) that re-run ``draw_bias_filter`` on release (keep ``ds`` small).
     ``draw`` replaces the drawing callback (for tests). Returns an ``ipywidgets.VBox``."""
     import ipywidgets as ipw
-    from IPython.display import display
 
     controls = {
         "bias_walk": ipw.FloatLogSlider(value=float(bias_walk), base=10, min=-6, max=-2,
@@ -55,9 +57,7 @@ def bias_explorer(ds, truth=None, bias_walk: float = 1e-4, bias_prior_std: float
     }
 
     def show(bias_walk, bias_prior_std):
-        if draw is not None:
-            return draw(ds, bias_walk, bias_prior_std)
-        display(draw_bias_filter(ds, bias_walk, bias_prior_std, truth=truth))
+        return redraw(draw, partial(draw_bias_filter, truth=truth), ds, bias_walk,
+                      bias_prior_std)
 
-    out = ipw.interactive_output(show, controls)
-    return ipw.VBox([ipw.HBox(list(controls.values())), out])
+    return explorer_box(show, controls)
