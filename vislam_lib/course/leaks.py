@@ -10,13 +10,8 @@ import json
 from pathlib import Path
 
 from .markers import (
-    _BEGIN_HIDDEN,
-    _BEGIN_MARK,
-    _BEGIN_SOLUTION,
-    _END_HIDDEN,
-    _END_MARK,
-    _END_SOLUTION,
     CODE_STUB,
+    REGIONS,
     TEXT_STUB,
     library_exercises,
 )
@@ -83,8 +78,7 @@ def secret_lines(tree: SourceTree) -> dict[str, str]:
     for p in tree.notebooks:
         for i, cell in enumerate(read_notebook(p).cells):
             rest = cell.source
-            for begin, end in ((_BEGIN_SOLUTION, _END_SOLUTION), (_BEGIN_HIDDEN, _END_HIDDEN),
-                               (_BEGIN_MARK, _END_MARK)):
+            for begin, end in REGIONS:
                 inside_lines, outside = _region_split(rest, begin, end)
                 for ln in inside_lines:
                     if ln.strip():

@@ -43,6 +43,10 @@ from .model import _SKIP_PARTS, LibraryExercise, ReleaseError
 __all__ = [
     "CODE_STUB",
     "TEXT_STUB",
+    "SOLUTION",
+    "HIDDEN_TESTS",
+    "MARK_SCHEME",
+    "REGIONS",
     "library_exercises",
     "exercise_message",
     "stub_module",
@@ -51,9 +55,11 @@ __all__ = [
 
 CODE_STUB = "# YOUR CODE HERE\nraise NotImplementedError()"
 TEXT_STUB = "YOUR ANSWER HERE"
-_BEGIN_SOLUTION, _END_SOLUTION = "BEGIN SOLUTION", "END SOLUTION"
-_BEGIN_HIDDEN, _END_HIDDEN = "BEGIN HIDDEN TESTS", "END HIDDEN TESTS"
-_BEGIN_MARK, _END_MARK = "BEGIN MARK SCHEME", "END MARK SCHEME"
+# nbgrader's (begin, end) marker pairs of the regions a release removes
+SOLUTION = ("BEGIN SOLUTION", "END SOLUTION")
+HIDDEN_TESTS = ("BEGIN HIDDEN TESTS", "END HIDDEN TESTS")
+MARK_SCHEME = ("BEGIN MARK SCHEME", "END MARK SCHEME")
+REGIONS = (SOLUTION, HIDDEN_TESTS, MARK_SCHEME)
 _LIB_BEGIN = re.compile(r"^###\s*BEGIN SOLUTION\b(?P<attrs>.*)$")
 _LIB_END = re.compile(r"^###\s*END SOLUTION\b")
 _ATTR = re.compile(r'\s*(?P<key>\w+)\s*=\s*(?:"(?P<q>[^"]*)"|(?P<bare>[^\s"]+))')
@@ -156,7 +162,7 @@ def library_exercises(text: str, relpath: str) -> list[LibraryExercise]:
     Raises :class:`ReleaseError` for unclosed or nested regions, a region outside a
     function, an empty region, or a missing/ill-formed ``exercise`` id.
     """
-    if _BEGIN_SOLUTION not in text and _END_SOLUTION not in text:
+    if not any(m in text for m in SOLUTION):
         return []  # fast path: tokenizing every module is what a release spends its time on
     comments = _comment_lines(text, relpath)
     marks = []

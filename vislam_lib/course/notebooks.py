@@ -14,13 +14,10 @@ from collections.abc import Callable
 from pathlib import Path
 
 from .markers import (
-    _BEGIN_HIDDEN,
-    _BEGIN_MARK,
-    _BEGIN_SOLUTION,
-    _END_HIDDEN,
-    _END_MARK,
-    _END_SOLUTION,
     CODE_STUB,
+    HIDDEN_TESTS,
+    MARK_SCHEME,
+    SOLUTION,
     TEXT_STUB,
     _replace_regions,
 )
@@ -101,9 +98,9 @@ def metadata_problems(nb) -> list[str]:
     pending: list[tuple[int, str]] = []  # code solution cells not yet followed by a test
     for i, cell in enumerate(nb.cells):
         src = cell.get("source", "")
-        has_sol = _has(src, _BEGIN_SOLUTION) or _has(src, _END_SOLUTION)
-        has_hidden = _has(src, _BEGIN_HIDDEN) or _has(src, _END_HIDDEN)
-        has_mark = _has(src, _BEGIN_MARK) or _has(src, _END_MARK)
+        has_sol = any(_has(src, m) for m in SOLUTION)
+        has_hidden = any(_has(src, m) for m in HIDDEN_TESTS)
+        has_mark = any(_has(src, m) for m in MARK_SCHEME)
         meta = _nbg(cell)
         where = _cell_label(i, cell)
         if meta is None:
@@ -199,13 +196,13 @@ def student_notebook(nb, name: str = "notebook",
         meta = _nbg(cell) or {}
         keep = bool(meta.get("solution")) and solved is not None and solved(meta["grade_id"])
         stub = CODE_STUB.split("\n") if cell.cell_type == "code" else TEXT_STUB.split("\n")
-        cell.source, replaced = _replace_regions(cell.source, _BEGIN_SOLUTION, _END_SOLUTION,
+        cell.source, replaced = _replace_regions(cell.source, *SOLUTION,
                                                  stub, keep, where)
         if meta.get("solution") and not replaced and not keep:
             cell.source = "\n".join(stub)
-        cell.source, _ = _replace_regions(cell.source, _BEGIN_HIDDEN, _END_HIDDEN, None,
+        cell.source, _ = _replace_regions(cell.source, *HIDDEN_TESTS, None,
                                           False, where)
-        cell.source, _ = _replace_regions(cell.source, _BEGIN_MARK, _END_MARK, None,
+        cell.source, _ = _replace_regions(cell.source, *MARK_SCHEME, None,
                                           False, where)
         cell.metadata.pop("execution", None)
         if cell.cell_type == "code":
