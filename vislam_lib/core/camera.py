@@ -60,7 +60,7 @@ def dpi_dq(q) -> np.ndarray:
     ``(1/q₃) [[1,0,-q₁/q₃,0],[0,1,-q₂/q₃,0],[0,0,0,0],[0,0,-q₄/q₃,1]]``.
 
     The report prints ``-q₄/q₂`` in the last row, and many solutions drop the leading
-    ``1/q₃``: both are wrong (DESIGN §1, erratum 1)."""
+    ``1/q₃``: both are wrong (the report's erratum 1)."""
     q = np.asarray(q, dtype=float)
     ### BEGIN SOLUTION exercise="03.1"
     ### hint="build J (..., 4, 4), vectorized over the leading axes, as in the docstring.

@@ -26,6 +26,7 @@ __all__ = [
     "LieShapeError",
     "hat",
     "vee",
+    "rodrigues_coefficients",
     "curly_hat",
     "odot",
     "exp_so3",
@@ -120,7 +121,7 @@ def odot(p) -> np.ndarray:
 
 
 # ---------------------------------------------------------------- SO(3)
-def _coefficients(theta: np.ndarray):
+def rodrigues_coefficients(theta: np.ndarray):
     """A = sinθ/θ, B = (1-cosθ)/θ², C = (θ-sinθ)/θ³, accurate for every θ >= 0."""
     if np.ndim(theta) == 0:  # one angle: plain floats are ~20x faster than the array path
         t = float(theta)
@@ -146,7 +147,7 @@ def exp_so3(w) -> np.ndarray:
     """Rodrigues: (..., 3) rotation vector -> (..., 3, 3) rotation matrix."""
     w = _check(w, (3,), "exp_so3")
     theta = np.linalg.norm(w, axis=-1)
-    A, B, _ = _coefficients(theta)
+    A, B, _ = rodrigues_coefficients(theta)
     W = _skew(w)
     return np.eye(3) + np.expand_dims(A, (-1, -2)) * W + np.expand_dims(B, (-1, -2)) * (W @ W)
 
@@ -161,7 +162,7 @@ def log_so3(R) -> np.ndarray:
     s = np.linalg.norm(s_vec, axis=-1)
     c = np.clip(0.5 * (np.trace(R, axis1=-2, axis2=-1) - 1.0), -1.0, 1.0)
     theta = np.arctan2(s, c)
-    A, _, _ = _coefficients(theta)
+    A, _, _ = rodrigues_coefficients(theta)
     w = s_vec / np.expand_dims(A, -1)
     near_pi = c < -0.9
     if np.any(near_pi):
@@ -183,7 +184,7 @@ def left_jacobian_so3(w) -> np.ndarray:
     so that ``exp((w + dw)^) ≈ exp((J dw)^) exp(w^)``."""
     w = _check(w, (3,), "left_jacobian_so3")
     theta = np.linalg.norm(w, axis=-1)
-    _, B, C = _coefficients(theta)
+    _, B, C = rodrigues_coefficients(theta)
     W = _skew(w)
     return np.eye(3) + np.expand_dims(B, (-1, -2)) * W + np.expand_dims(C, (-1, -2)) * (W @ W)
 
@@ -226,7 +227,7 @@ def exp_se3(xi) -> np.ndarray:
     xi = _check(xi, (6,), "exp_se3")
     if xi.ndim == 1:  # one twist (the filters' hot path): no batch machinery
         w = xi[3:]
-        A, B, C = _coefficients(math.sqrt(w @ w))
+        A, B, C = rodrigues_coefficients(math.sqrt(w @ w))
         W = np.array([[0.0, -w[2], w[1]], [w[2], 0.0, -w[0]], [-w[1], w[0], 0.0]])
         W2 = W @ W
         T = np.eye(4)
