@@ -16,6 +16,7 @@ import numpy as np
 
 from .camera import TriangulationLimits, landmark_from_stereo, observe
 from .errors import FilterHealthError, InputError
+from .lie import LieShapeError, as_poses
 from .metrics import GATE_CHI2_4
 
 __all__ = [
@@ -122,12 +123,11 @@ def update_landmarks(m, P, z, pose, K_s, cam_T_imu, V, gate: float | None = GATE
 
 
 def _validate(ds, poses):
-    poses = np.asarray(poses, dtype=float)
-    if poses.shape != (ds.n_steps, 4, 4):
-        raise InputError(f"expected poses of shape ({ds.n_steps}, 4, 4), got {poses.shape}")
-    if not np.isfinite(poses).all():
-        raise InputError("poses must be finite")
-    return poses
+    """The known poses, one per step of ``ds``, checked by :func:`~vislam_lib.core.lie.as_poses`."""
+    try:
+        return as_poses(poses, "map_landmarks: poses", n=ds.n_steps, rot_tol=None)
+    except LieShapeError as err:
+        raise InputError(str(err)) from None
 
 
 def map_landmarks(ds, poses, sigma_px: float = 1.0, gate: float | None = GATE_CHI2_4,

@@ -8,6 +8,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..lie import LieShapeError, as_poses
+
 __all__ = ["MetricsError", "check_poses", "check_pose_pair"]
 
 
@@ -16,13 +18,13 @@ class MetricsError(ValueError):
 
 
 def check_poses(x, name: str) -> np.ndarray:
-    """``x`` as a float array of finite poses (T, 4, 4); raises MetricsError naming ``name``."""
-    x = np.asarray(x, dtype=float)
-    if x.ndim != 3 or x.shape[1:] != (4, 4):
-        raise MetricsError(f"{name}: expected poses of shape (T, 4, 4), got {x.shape}")
-    if not np.all(np.isfinite(x)):
-        raise MetricsError(f"{name}: expected finite poses, found NaN or inf")
-    return x
+    """``x`` as a float array of finite poses (T, 4, 4) (:func:`~vislam_lib.core.lie.as_poses`,
+    rotations not checked: estimates are compared as they are); raises MetricsError naming
+    ``name``."""
+    try:
+        return as_poses(x, name, rot_tol=None)
+    except LieShapeError as err:
+        raise MetricsError(str(err)) from None
 
 
 def check_pose_pair(est, gt) -> tuple[np.ndarray, np.ndarray]:
