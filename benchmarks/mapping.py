@@ -1,4 +1,4 @@
-"""How fast is landmark mapping with known poses (issue 5)?
+"""How fast is landmark mapping with known poses?
 
 Prints three figures:
 

@@ -1,7 +1,7 @@
-"""The joint EKF on the course's real 03, with and without what the diagnosis found (issue 10).
+"""The joint EKF on the course's real 03, with and without what the diagnosis found.
 
 Runs the filter on the whole drive, every feature kept, and prints the figures that judge
-SLAM where there is no ground truth (DESIGN §7) for:
+SLAM where there is no ground truth (CONTRIBUTING.md §7) for:
 
 1. the report's model on the raw file (extrinsic flip applied, ``SlamConfig(sigma_px=2.0)``);
 2. the corrected data (``corrections.correct_course_data``: repeated frames held still,
@@ -14,7 +14,7 @@ Columns: the altitude range of the estimate (raw, and with the best-fit plane re
 world frame is the first IMU frame, not level), the mean NIS of the accepted residuals, the
 share of the tested observations the gate accepts, the median post-update reprojection
 error, the final bias estimate ± its std, and the run time of the filter. Dead reckoning of
-the raw and the corrected data is printed for reference, and the goal of issue 10 is checked
+the raw and the corrected data is printed for reference, and the real-data goal is checked
 for row 3.
 
 Usage (from the project root)::
@@ -43,7 +43,7 @@ from vislam_lib.experiments import corrections
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT = ROOT.parent / "shared" / "data" / "03.npz"
 
-#: the goal of issue 10 on the real 03
+#: the real-data goal on the real 03 (CONTRIBUTING.md §7)
 GOAL = {"altitude_range_m": 30.0, "mean_nis": (3.0, 5.0), "gate_accept_share": 0.90,
         "runtime_s": 10.0}
 
@@ -79,7 +79,7 @@ def figures(result) -> dict:
 
 
 def goal_check(row: dict) -> dict:
-    """{criterion: (value, met)} for issue 10's goal."""
+    """{criterion: (value, met)} for the real-data goal."""
     lo, hi = GOAL["mean_nis"]
     return {
         "altitude range <= 30 m": (row["altitude_range_m"], row["altitude_range_m"] <= 30.0),
@@ -146,7 +146,7 @@ def main(argv=None) -> int:
               f"{r['mean_nis']:5.2f} {r['gate_accept_share']:6.3f} "
               f"{r['median_reprojection_px']:6.2f} {r['runtime_s']:5.1f}   {_bias_text(r)}")
     best = rows["corrected data + bias state"]
-    print("\n  issue 10's goal, corrected data + bias state:")
+    print("\n  the real-data goal, corrected data + bias state:")
     for name, (value, met) in goal_check(best).items():
         print(f"    {name:<24s} {value:8.3f}  {'met' if met else 'NOT met'}")
     base = rows["report's model, raw file"]

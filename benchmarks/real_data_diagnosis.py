@@ -1,8 +1,8 @@
-"""What is wrong with the motion model of the course's real 03 (issue 10)?
+"""What is wrong with the motion model of the course's real 03?
 
 Prints, for the real file and for a simulated drive with injected faults, a table of
 candidate motion models: the fitted parameters (± 1σ from a block bootstrap over steps),
-the median frame-to-frame stereo reprojection error they give (all pairs, as DESIGN §7
+the median frame-to-frame stereo reprojection error they give (all pairs, as CONTRIBUTING.md §7
 measures it, and without the repeated frames), and the dead-reckoned altitude range (raw,
 and after removing the best-fit plane, i.e. a constant tilt of the world frame).
 
@@ -126,7 +126,7 @@ def diagnose(ds_raw, bootstrap: int, truth: dict | None = None, reprojection: bo
          f"roll/pitch left {np.degrees(lev['residual_range'][0]):.1f}/"
          f"{np.degrees(lev['residual_range'][1]):.1f} deg")
     w_mean = ds_raw.angular_velocity[:, :2].mean(axis=0)
-    _row("mean w_x, w_y subtracted (DESIGN)", ds_raw, pairs_raw, keep,
+    _row("mean w_x, w_y subtracted (CONTRIBUTING.md §7)", ds_raw, pairs_raw, keep,
          dg.MotionModel(gyro_bias=(w_mean[0], w_mean[1], 0.0)),
          f"b=({w_mean[0]:+.4f}, {w_mean[1]:+.4f}, 0)")
 

@@ -1,4 +1,4 @@
-"""How fast is the joint EKF (issue 6, item 5)? Prints its figures; ``--json`` writes them.
+"""How fast is the joint EKF? Prints its figures; ``--json`` writes them.
 
 1. The course's real 03, every feature: total time, steps/s, realtime factor (target <= 10 s).
 2. The long lesson dataset (3000 steps, 19248 landmarks): the same (target <= 30 s).

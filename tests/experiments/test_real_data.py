@@ -74,7 +74,7 @@ def test_report_script_on_the_real_file(real_03_path, tmp_path, capsys, monkeypa
     out = tmp_path / "rows.json"
     assert bench.main([str(real_03_path), "--json", str(out)]) == 0
     text = capsys.readouterr().out
-    assert "corrected data + bias state" in text and "issue 10's goal" in text
+    assert "corrected data + bias state" in text and "the real-data goal" in text
     import json
 
     got = json.loads(out.read_text())["rows"]
