@@ -22,6 +22,8 @@ import math
 
 import numpy as np
 
+from .errors import LieShapeError
+
 __all__ = [
     "LieShapeError",
     "hat",
@@ -46,9 +48,6 @@ __all__ = [
 
 _SMALL = 1e-2  # below this angle the series expansions are used (error < 1e-17)
 
-
-class LieShapeError(ValueError):
-    """An array handed to a Lie-group function has the wrong shape."""
 
 
 def _check(x, trailing: tuple, name: str) -> np.ndarray:

@@ -1,20 +1,14 @@
-"""The data room's errors: every message names the file, the key, what was expected and what
-was found (CONTRIBUTING.md §2)."""
+"""The data room's one-line errors: every message names the file, the key, what was expected
+and what was found (CONTRIBUTING.md §2). The error classes live with the library's others in
+``core.errors``."""
 
 from __future__ import annotations
 
 from typing import NoReturn
 
+from ..core.errors import DataError, DataFileNotFound
+
 __all__ = ["DataError", "DataFileNotFound", "fail"]
-
-
-class DataError(ValueError):
-    """A data file or array is malformed. The message names the file, the key,
-    what was expected and what was found."""
-
-
-class DataFileNotFound(DataError, FileNotFoundError):
-    """The data file does not exist (both a :class:`DataError` and a ``FileNotFoundError``)."""
 
 
 def fail(path, key, expected, found) -> NoReturn:

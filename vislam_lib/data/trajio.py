@@ -22,6 +22,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from ..core.errors import TrajectoryFileError
 from ..core.lie import LieShapeError, as_poses
 
 __all__ = [
@@ -42,10 +43,6 @@ ROT_TOL = 1e-3
 
 _EXTENSIONS = {".tum": "tum", ".txt": "tum", ".kitti": "kitti"}
 
-
-class TrajectoryFileError(ValueError):
-    """A trajectory file is malformed. The message names the file, the line, what was
-    expected and what was found."""
 
 
 class Trajectory(NamedTuple):

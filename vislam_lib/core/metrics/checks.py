@@ -8,13 +8,11 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import MetricsError
 from ..lie import LieShapeError, as_poses
 
 __all__ = ["MetricsError", "check_poses", "check_pose_pair"]
 
-
-class MetricsError(ValueError):
-    """Input to a metric is malformed (shapes, lengths, degenerate data, Σ not PD)."""
 
 
 def check_poses(x, name: str) -> np.ndarray:
