@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 
 from ...core.metrics import truncated_chi2_pdf
+from .common import figure_axes
 
 __all__ = ["plot_anees_sweep", "draw_rms_error_vs_sigma", "plot_nis_histogram"]
 
@@ -21,13 +22,9 @@ def plot_anees_sweep(values, anees: dict, band, dof: int = 6, xlabel: str = "",
     ``values`` (n,), log-log, with the χ² band (2,) shaded and the expected ``dof`` dashed;
     ``slope`` adds a reference ``∝ value^slope`` through the first line's first point.
     Returns ``(fig, ax)``."""
-    import matplotlib.pyplot as plt
 
     values = np.asarray(values, dtype=float)
-    if ax is None:
-        fig, ax = plt.subplots(figsize=figsize)
-    else:
-        fig = ax.figure
+    fig, ax = figure_axes(ax, figsize)
     lo, hi = np.asarray(band, dtype=float)
     ax.axhspan(lo, hi, color="0.6", alpha=0.3, lw=0, label=f"95% band [{lo:.2f}, {hi:.2f}]")
     ax.axhline(dof, color="0.3", ls="--", lw=1.0, label=f"expected {dof}")
@@ -77,7 +74,6 @@ def plot_nis_histogram(counts, bins, dof: int = 4, gate: float | None = None, ax
     """A histogram of NIS values given as ``counts`` (n_bins,) or (R, n_bins) (summed over
     runs) on the edges ``bins`` (n_bins + 1,), normalized to a density, against the χ²_dof
     density truncated at ``gate`` (default: the last edge). Returns ``(fig, ax)``."""
-    import matplotlib.pyplot as plt
 
     counts = np.asarray(counts, dtype=float)
     counts = counts.sum(axis=0) if counts.ndim == 2 else counts
@@ -85,10 +81,7 @@ def plot_nis_histogram(counts, bins, dof: int = 4, gate: float | None = None, ax
     if counts.ndim != 1 or bins.shape != (len(counts) + 1,):
         raise ValueError(f"plot_nis_histogram: expected counts (n,) or (R, n) and bins "
                          f"(n + 1,), got {counts.shape} and {bins.shape}")
-    if ax is None:
-        fig, ax = plt.subplots(figsize=figsize)
-    else:
-        fig = ax.figure
+    fig, ax = figure_axes(ax, figsize)
     gate = float(bins[-1]) if gate is None else gate
     density = counts / (counts.sum() * np.diff(bins))
     ax.stairs(density, bins, fill=True, alpha=0.45, color="tab:blue",

@@ -13,6 +13,7 @@ from typing import NamedTuple
 import numpy as np
 
 from ...core.camera import stereo_depth_std
+from .common import figure_axes
 from .trajectories import draw_trajectory_2d
 
 __all__ = [
@@ -124,12 +125,8 @@ def plot_landmark_map(means, covs, errors=None, trajectories: dict | None = None
     error (with a colour bar), over trajectories {label: (T, 4, 4)} drawn in the series'
     styles. Returns ``(fig, ax)``; the drawn ellipses are the collection with gid
     ``"landmark ellipses"``, in the order of the selected landmarks."""
-    import matplotlib.pyplot as plt
 
-    if ax is None:
-        fig, ax = plt.subplots(figsize=figsize)
-    else:
-        fig = ax.figure
+    fig, ax = figure_axes(ax, figsize)
     means = np.asarray(means, dtype=float).reshape(-1, 3)
     sel = window_mask(means, center, half_width)
     for label, poses in (trajectories or {}).items():
@@ -164,17 +161,13 @@ def plot_error_vs_depth(depth, errors, f: float, b: float, sigma_px: float = 1.0
     depth bin (line ``"RMS error per bin"``) and the one-pair stereo depth std
     ``core.camera.stereo_depth_std`` (dashed line ``"σ_z of one stereo pair"``), on a log y
     axis. Returns ``(fig, ax)``."""
-    import matplotlib.pyplot as plt
 
     depth = np.asarray(depth, dtype=float).reshape(-1)
     errors = np.asarray(errors, dtype=float).reshape(-1)
     if depth.shape != errors.shape:
         raise ValueError(f"plot_error_vs_depth: expected depth and errors of one shape (n,), "
                          f"got {depth.shape} and {errors.shape}")
-    if ax is None:
-        fig, ax = plt.subplots(figsize=figsize)
-    else:
-        fig = ax.figure
+    fig, ax = figure_axes(ax, figsize)
     ok = np.isfinite(depth) & np.isfinite(errors) & (errors > 0)
     depth, errors = depth[ok], errors[ok]
     ax.scatter(depth, errors, s=2, alpha=0.25, color="tab:blue", label="one landmark")

@@ -11,6 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .common import figure_axes
+
 __all__ = [
     "TRAJECTORY_STYLES",
     "draw_ellipse_2d",
@@ -85,12 +87,8 @@ def plot_topdown(trajectories: dict, covs: dict | None = None, landmarks=None, a
     """Overlay trajectories {label: (T, 4, 4)} seen from above, with optional covariances
     {label: (T, 6, 6)} and a map (M, 3) of landmarks. Axes in metres, equal aspect, legend.
     Returns ``(fig, ax)``."""
-    import matplotlib.pyplot as plt
 
-    if ax is None:
-        fig, ax = plt.subplots(figsize=figsize)
-    else:
-        fig = ax.figure
+    fig, ax = figure_axes(ax, figsize)
     if landmarks is not None:
         lm = np.asarray(landmarks, dtype=float)
         lm = lm[np.isfinite(lm[:, 0])]
