@@ -84,27 +84,24 @@ class CellError:
     traceback: str
 
 
-def grade_cells(nb) -> list[GradeCell]:
-    """The test cells of notebook ``nb`` (``metadata.nbgrader.grade`` true), in order."""
-    out = []
+def _marked(nb, flag: str):
+    """(index, grade_id, cell, nbgrader metadata) of the cells whose ``flag`` is true."""
     for i, cell in enumerate(nb["cells"]):
         meta = _nbgrader(cell)
-        if meta.get("grade"):
-            out.append(GradeCell(i, str(meta.get("grade_id", f"cell-{i + 1}")),
-                                 meta.get("points", 0), cell["source"],
-                                 cell["cell_type"] != "code"))
-    return out
+        if meta.get(flag):
+            yield i, str(meta.get("grade_id", f"cell-{i + 1}")), cell, meta
+
+
+def grade_cells(nb) -> list[GradeCell]:
+    """The test cells of notebook ``nb`` (``metadata.nbgrader.grade`` true), in order."""
+    return [GradeCell(i, gid, meta.get("points", 0), cell["source"], cell["cell_type"] != "code")
+            for i, gid, cell, meta in _marked(nb, "grade")]
 
 
 def solution_cells(nb) -> list[SolutionCell]:
     """The solution cells of notebook ``nb`` (``metadata.nbgrader.solution`` true), in order."""
-    out = []
-    for i, cell in enumerate(nb["cells"]):
-        meta = _nbgrader(cell)
-        if meta.get("solution"):
-            out.append(SolutionCell(i, str(meta.get("grade_id", f"cell-{i + 1}")),
-                                    cell["cell_type"], cell["source"]))
-    return out
+    return [SolutionCell(i, gid, cell["cell_type"], cell["source"])
+            for i, gid, cell, _ in _marked(nb, "solution")]
 
 
 def execute_cells(nb, cwd, *, root=None, timeout: int = 600, kernel_name: str = "python3"):
