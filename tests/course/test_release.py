@@ -15,6 +15,7 @@ import copy
 import importlib.util
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -607,10 +608,12 @@ def test_student_pytest_fails_only_on_unfinished_exercises_then_passes(fx_tree, 
     out = res.stdout
     assert res.returncode == 1, out
     assert "4 failed, 1 skipped" in out, out
-    assert "complete cell 4 `ex_square`" in out
+    assert ("complete `ex_square` ('def square(x):') under “Exercise 1 — square (2 points)”"
+            in out)  # named as the student sees it: grade id and section, never a cell index
+    assert not re.search(r"\bcell \d", out), out
     assert ("NotImplementedError: exercise 01.2 (lesson 01, 01_basics.ipynb): implement axpy "
             "in vislam_lib/lin.py: return a·x + y.") in out
-    assert "the exercise cell failed first: cell 4 `ex_cube`" in out
+    assert "the exercise cell failed first: `ex_cube`" in out
     assert "exercise 02.1 (lesson 02, 02_uses.ipynb): implement Scaler.norm2" in out
     assert "is a written answer" in res.stdout or "1 skipped" in out
 
@@ -744,3 +747,23 @@ def test_grade_cells_and_solution_cells_of_a_notebook():
     nb = copy.deepcopy(good_nb())
     assert [c.grade_id for c in grade_cells(nb)] == ["test_f"]
     assert [c.grade_id for c in solution_cells(nb)] == ["ex_f"]
+
+
+def test_graded_runs_leave_out_widget_cells():
+    """A graded run starts no live widget (their comms can stall a run): such cells become a
+    comment, every other cell is kept; the section heading names an exercise."""
+    import nbformat
+
+    from vislam_lib.course.grading import WIDGET_STUB, exercise_title, without_widgets
+
+    nb = nbformat.v4.new_notebook(cells=[
+        nbformat.v4.new_markdown_cell("## 2. Try it\n\n### Exercise 3 — the gain (2 points)"),
+        nbformat.v4.new_code_cell("box = prediction_explorer(ds)\nbox"),
+        nbformat.v4.new_code_cell("interact(f, x=1.0)"),
+        nbformat.v4.new_code_cell("x = explore_more + 1  # not a widget call"),
+    ])
+    assert without_widgets(nb) == 2
+    assert [c.source for c in nb.cells[1:3]] == [WIDGET_STUB, WIDGET_STUB]
+    assert nb.cells[3].source.startswith("x = explore_more")
+    assert exercise_title(nb, 3) == "Exercise 3 — the gain (2 points)"
+    assert exercise_title(nbformat.v4.new_notebook(cells=[nbformat.v4.new_code_cell("")]), 0) == ""

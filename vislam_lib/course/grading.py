@@ -35,9 +35,17 @@ __all__ = [
     "solution_cells",
     "run_notebook",
     "execute_cells",
+    "exercise_title",
+    "without_widgets",
+    "WIDGET_STUB",
 ]
 
 _ANSI = re.compile(r"\x1b\[[0-9;]*[A-Za-z]")
+# a cell that builds a live widget: ipywidgets' interact family, or a lesson's *_explorer(...)
+_WIDGET_CALL = re.compile(r"\b(interact|interactive|interact_manual|interactive_output)\s*\(|"
+                          r"\w+_explorer\s*\(")
+WIDGET_STUB = "# a widget: not run when grading (run the lesson in JupyterLab to use it)"
+_HEADING = re.compile(r"^#{1,6}\s+(.+?)\s*$", re.M)
 
 
 def _nbgrader(cell) -> dict:
@@ -104,14 +112,37 @@ def solution_cells(nb) -> list[SolutionCell]:
             for i, gid, cell, _ in _marked(nb, "solution")]
 
 
-def execute_cells(nb, cwd, *, root=None, timeout: int = 600, kernel_name: str = "python3"):
+def without_widgets(nb) -> int:
+    """Replace the source of every cell that builds a live widget by :data:`WIDGET_STUB`, in
+    place; returns how many. Graded runs need no widget, and a widget's comm messages can
+    leave the kernel and the client waiting for each other (a run that stalls until the cell
+    timeout): without them nothing in a graded run waits on a comm."""
+    n = 0
+    for cell in nb.cells:
+        if cell.cell_type == "code" and _WIDGET_CALL.search(cell.source):
+            cell.source, n = WIDGET_STUB, n + 1
+    return n
+
+
+def exercise_title(nb, index: int) -> str:
+    """The heading of the Markdown section that cell ``index`` stands in (what JupyterLab's
+    table of contents shows), e.g. ``Exercise 2 — the update (3 points)``; "" if none."""
+    for cell in reversed(nb.cells[:index + 1]):
+        if cell.cell_type == "markdown":
+            found = _HEADING.findall(cell.source)
+            if found:
+                return found[-1].strip("# ")
+    return ""
+
+
+def execute_cells(nb, cwd, *, root=None, timeout: int = 60, kernel_name: str = "python3"):
     """Execute notebook ``nb`` (a NotebookNode, modified in place) in folder ``cwd``.
 
-    Errors are allowed: every cell runs. ``root`` (a folder) is put first on the kernel's
-    ``PYTHONPATH`` so that ``import vislam_lib`` finds the library of that tree, not an
-    installed copy. Returns ``(errors, aborted)``: ``errors`` maps a cell index to its
-    :class:`CellError`; ``aborted`` is ``None`` or ``(index, message)`` when the run
-    stopped (a cell timed out or the kernel died).
+    Errors are allowed: every cell runs; ``timeout`` bounds each cell (s). ``root`` (a
+    folder) is put first on the kernel's ``PYTHONPATH`` so that ``import vislam_lib`` finds
+    the library of that tree, not an installed copy. Returns ``(errors, aborted)``:
+    ``errors`` maps a cell index to its :class:`CellError`; ``aborted`` is ``None`` or
+    ``(index, message)`` when the run stopped (a cell timed out or the kernel died).
     """
     from nbclient import NotebookClient
     from nbclient.exceptions import CellTimeoutError, DeadKernelError
@@ -163,10 +194,13 @@ class NotebookRun:
     aborted: tuple | None
 
     def _label(self, index: int) -> str:
+        """A cell as the student finds it: its grade id and first line, in its section."""
         cell = self.nb.cells[index]
         meta = _nbgrader(cell)
-        name = f" `{meta['grade_id']}`" if meta.get("grade_id") else ""
-        return f"cell {index + 1}{name} ({_first_line(cell.source)!r})"
+        name = f"`{meta['grade_id']}`" if meta.get("grade_id") else "the cell"
+        title = exercise_title(self.nb, index)
+        where = f" under “{title}”" if title else ""
+        return f"{name} ({_first_line(cell.source)!r}){where}"
 
     def _exercise_before(self, index: int) -> SolutionCell | None:
         before = [s for s in solution_cells(self.nb) if s.index < index]
@@ -176,7 +210,9 @@ class NotebookRun:
         """``None`` if test cell ``test`` ran without error, else a message for the student."""
         i = test.index
         pts = f"{test.points:g} point{'s' if test.points != 1 else ''}"
-        head = f"test `{test.grade_id}` ({pts}) in {self.path.name}, cell {i + 1}"
+        title = exercise_title(self.nb, i)
+        head = f"test `{test.grade_id}` ({pts}) in {self.path.name}" + \
+            (f", “{title}”," if title else "")
         if self.aborted is not None and self.aborted[0] <= i and i not in self.errors:
             return (f"{head} did not run: the notebook stopped at {self._label(self.aborted[0])}"
                     f" with {self.aborted[1]}")
@@ -214,8 +250,10 @@ class NotebookRun:
         return "\n".join(lines)
 
 
-def run_notebook(path, *, root=None, timeout: int = 600, upto: int | None = None) -> NotebookRun:
-    """Execute the notebook at ``path`` in its folder (first ``upto`` cells if given).
+def run_notebook(path, *, root=None, timeout: int = 60, upto: int | None = None,
+                 widgets: bool = False) -> NotebookRun:
+    """Execute the notebook at ``path`` in its folder (first ``upto`` cells if given), each
+    cell within ``timeout`` s; cells that build a live widget are not run unless ``widgets``.
 
     ``root``: the tree whose ``vislam_lib`` the kernel imports (see :func:`execute_cells`).
     """
@@ -225,5 +263,7 @@ def run_notebook(path, *, root=None, timeout: int = 600, upto: int | None = None
     nb = nbformat.read(path, as_version=4)
     if upto is not None:
         nb.cells = nb.cells[:upto]
+    if not widgets:
+        without_widgets(nb)
     errors, aborted = execute_cells(nb, path.parent, root=root, timeout=timeout)
     return NotebookRun(path, nb, errors, aborted)

@@ -11,6 +11,7 @@ import re
 from importlib import resources
 from pathlib import Path
 
+from .markers import HIDDEN_TESTS
 from .model import (
     LessonNotebook,
     LibraryExercise,
@@ -97,6 +98,7 @@ def _student_readme(lessons: list[LessonNotebook], lib: list[LibraryExercise],
                     notebooks: dict[int, str], has_data_readme: bool) -> str:
     total = sum(ls.points for ls in lessons)
     n_ex = sum(len(ls.exercises) for ls in lessons) + len(lib)
+    hidden = any(HIDDEN_TESTS[0] in test.source for ls in lessons for test in ls.tests)
     out = [
         "# vislam — student version",
         "",
@@ -175,8 +177,11 @@ def _student_readme(lessons: list[LessonNotebook], lib: list[LibraryExercise],
         "Each test is one graded test cell, named `<notebook>::<grade_id>`. Before you start,",
         "every test fails; a failure message names the test, its points, the exercise cell",
         "or library function to complete, and the first earlier error in the notebook. When",
-        "all your exercises are done, `pytest` passes. Your instructor grades with more",
-        "(hidden) tests, so also check your results against the lesson's text.",
+        "all your exercises are done, `pytest` passes. " + (
+            "Your instructor grades with more (hidden) tests, so also check your results "
+            "against the lesson's text." if hidden else
+            "Your instructor grades with these same test cells (nbgrader autograde, from the "
+            "instructor's copy of them); also check your results against the lesson's text."),
         "",
         "## Layout",
         "",

@@ -1,10 +1,12 @@
 """The autograder: every graded test cell of every lesson is one test.
 
-Run `pytest` in this folder (or `pytest -k 02` for one lesson). Each lesson notebook is
-executed once, top to bottom, errors allowed; a test fails when its test cell raised,
-and the message names the exercise, its points, the cell to complete and the first
-earlier error (for example a library function you have not implemented yet).
-The instructor grades with more (hidden) tests: passing here is necessary, not sufficient.
+Run `pytest` in this folder (or `pytest -k 02` for one lesson: only that lesson runs).
+Each lesson notebook is executed once, top to bottom, errors allowed, each cell within
+VISLAM_CELL_TIMEOUT seconds (60), widget cells left out; a test fails when its test cell
+raised, and the message names the exercise by its id and section, its points, what to
+complete and the first earlier error (for example a library function you have not
+implemented yet). The instructor grades these test cells with nbgrader, from the
+instructor's own copy, with any hidden tests the lessons hold.
 """
 
 import os
@@ -17,7 +19,7 @@ from grading import grade_cells, run_notebook  # tests/grading.py
 
 ROOT = Path(__file__).resolve().parents[1]
 NOTEBOOKS = sorted((ROOT / "notebooks").glob("*.ipynb"))
-TIMEOUT = int(os.environ.get("VISLAM_CELL_TIMEOUT", "600"))
+TIMEOUT = int(os.environ.get("VISLAM_CELL_TIMEOUT", "60"))
 CASES = [(nb, cell) for nb in NOTEBOOKS for cell in grade_cells(nbformat.read(nb, 4))]
 
 
