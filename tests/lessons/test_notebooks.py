@@ -21,7 +21,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
 NOTEBOOKS = sorted((ROOT / "notebooks").glob("*.ipynb"))
-REEXECUTED = ["01_lie_algebra.ipynb"]
+REEXECUTED = ["00_kalman_filter.ipynb", "01_lie_algebra.ipynb"]
 CELL_TIMEOUT = 120  # s; these lessons take seconds, so a stuck kernel fails fast
 
 WIDGET_VIEW = "application/vnd.jupyter.widget-view+json"

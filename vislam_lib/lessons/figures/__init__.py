@@ -3,6 +3,7 @@
 One module per lesson or topic, in lesson order (add a module, or a section at the end of
 one, for a new topic):
 
+- :mod:`.planar` (lesson 00): 1-D tracks, Gaussians, the gain, planar SLAM from above.
 - :mod:`.frames` (lesson 01): 3-D frames and screws.
 - :mod:`.trajectories` (lessons 02-05, ``vislam run``): trajectories from above, errors
   against their uncertainty over time, NEES.
@@ -18,13 +19,14 @@ tests can inspect what was drawn. The widgets (:mod:`vislam_lib.lessons.widgets`
 """
 
 # each part names its public names once, in its __all__; this package re-exports them all
-from . import consistency, cost, frames, maps, real_data, trajectories
+from . import consistency, cost, frames, maps, planar, real_data, trajectories
 from .consistency import *  # noqa: F403
 from .cost import *  # noqa: F403
 from .frames import *  # noqa: F403
 from .maps import *  # noqa: F403
+from .planar import *  # noqa: F403
 from .real_data import *  # noqa: F403
 from .trajectories import *  # noqa: F403
 
-__all__ = [*frames.__all__, *trajectories.__all__, *maps.__all__, *cost.__all__,
-           *consistency.__all__, *real_data.__all__]  # lesson order
+__all__ = [*planar.__all__, *frames.__all__, *trajectories.__all__, *maps.__all__,
+           *cost.__all__, *consistency.__all__, *real_data.__all__]  # lesson order

@@ -8,6 +8,8 @@ history in ``experiments.map_history``, the SLAM re-runs in ``experiments.slam_r
 
 One module per lesson, in lesson order:
 
+- :mod:`.lesson00`: the gain against the noise ratio, ``draw_gain``, ``gain_explorer``; the
+  planar robot's shrinking landmark ellipses, ``draw_planar_map``, ``planar_map_explorer``.
 - :mod:`.lesson01`: twists and screws, ``draw_twist``, ``twist_explorer``.
 - :mod:`.lesson02`: the uncertainty of the prediction, ``draw_prediction``,
   ``prediction_explorer``.
@@ -18,6 +20,7 @@ One module per lesson, in lesson order:
 - :mod:`.lesson06`: tuning the gyro-bias state, ``draw_bias_filter``, ``bias_explorer``.
 """
 
+from .lesson00 import draw_gain, draw_planar_map, gain_explorer, planar_map_explorer
 from .lesson01 import draw_twist, twist_explorer
 from .lesson02 import draw_prediction, prediction_explorer
 from .lesson03 import draw_map_step, map_explorer
@@ -26,6 +29,10 @@ from .lesson05 import NEES_BLOCKS, draw_nees_runs, nees_explorer
 from .lesson06 import bias_explorer, draw_bias_filter
 
 __all__ = [
+    "draw_gain",
+    "gain_explorer",
+    "draw_planar_map",
+    "planar_map_explorer",
     "draw_twist",
     "twist_explorer",
     "draw_prediction",
