@@ -417,6 +417,14 @@ def test_a_lesson_quoting_a_library_solution_is_refused(fx_tree, tmp_path):
                        r"a solution line of vislam_lib/lin.py, line 14"):
         release(tmp_path / "out", src)
     assert not (tmp_path / "out").exists()
+    # over an earlier release with --force, a refused release removes its own files only
+    out = tmp_path / "again"
+    release(out, fx_tree)
+    (out / "my_answers.txt").write_text("total += xi * xi\n")  # a solution line, the user's
+    assert release(out, fx_tree, force=True).kept == ["my_answers.txt"]  # not a leak
+    with pytest.raises(ReleaseError, match="would leak"):
+        release(out, src, force=True)
+    assert [p.name for p in out.iterdir()] == ["my_answers.txt"]
 
 
 def test_no_solution_line_of_the_real_series_is_released(real_release):
@@ -488,11 +496,53 @@ def test_release_output_folder_rules(fx_tree, tmp_path):
     assert (out / "mine.txt").read_text() == "keep me"
     fresh = tmp_path / "fresh"
     release(fresh, fx_tree)
-    (fresh / "stale.txt").write_text("old")
-    release(fresh, fx_tree, force=True)  # a previous release is replaced whole
-    assert not (fresh / "stale.txt").exists()
     with pytest.raises(ReleaseError, match="inside the source"):
         release(fx_tree / "notebooks" / "student", fx_tree)
+
+
+def test_release_force_removes_only_what_the_earlier_release_wrote(fx_tree, tmp_path,
+                                                                  capsys):
+    out = tmp_path / "out"
+    first = release(out, fx_tree)
+    marker = (out / ".vislam-release").read_text().splitlines()
+    assert marker[0] == "student release of the vislam lesson series (vislam release)"
+    assert marker[2:] == first.files  # the manifest: every file the release wrote
+    (out / "notebooks" / "my_answers.txt").write_text("keep me")
+    (out / "stale.txt").write_text("mine too")
+    (out / "notebooks" / "01_basics.ipynb").write_text("edited")  # the release's: replaced
+    (out / "old_only.txt").write_text("an earlier release's file the new one lacks")
+    (out / ".vislam-release").write_text("\n".join(marker + ["old_only.txt", ""]))
+    second = release(out, fx_tree, force=True)
+    assert (out / "notebooks" / "my_answers.txt").read_text() == "keep me"
+    assert (out / "stale.txt").read_text() == "mine too"
+    assert not (out / "old_only.txt").exists()
+    assert (out / "notebooks" / "01_basics.ipynb").read_text() != "edited"
+    assert second.kept == ["notebooks/my_answers.txt", "stale.txt"]
+    assert second.files == first.files
+    # the command line warns, one line per kept file
+    assert main(["release", "--out", str(out), "--source", str(fx_tree), "--force"]) == 0
+    err = capsys.readouterr().err.splitlines()
+    assert err == ["vislam release: warning: kept notebooks/my_answers.txt (not written by an "
+                   "earlier release)", "vislam release: warning: kept stale.txt (not written by "
+                   "an earlier release)"]
+
+
+def test_release_force_with_an_older_marker_or_a_clash(fx_tree, tmp_path):
+    out = tmp_path / "out"
+    release(out, fx_tree)
+    (out / "mine.txt").write_text("keep me")
+    # an older release's marker lists no files: only what the new release rewrites goes
+    (out / ".vislam-release").write_text("student release of the vislam lesson series "
+                                         "(vislam release)\n")
+    assert release(out, fx_tree, force=True).kept == ["mine.txt"]
+    assert (out / "mine.txt").read_text() == "keep me"
+    # a file of the user's where the new release would write one: refused, nothing removed
+    marker = (out / ".vislam-release").read_text().splitlines()
+    (out / ".vislam-release").write_text("\n".join(m for m in marker if m != "README.md"))
+    before = sorted(p.relative_to(out).as_posix() for p in out.rglob("*"))
+    with pytest.raises(ReleaseError, match="README.md was not written by the earlier release"):
+        release(out, fx_tree, force=True)
+    assert sorted(p.relative_to(out).as_posix() for p in out.rglob("*")) == before
 
 
 # ------------------------------------------------------------------------ executing lessons

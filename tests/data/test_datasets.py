@@ -39,3 +39,27 @@ def test_data_dir_order(tmp_path, monkeypatch):
     assert lesson_path("long", generate=False).name == "long.npz"
     with pytest.raises(ValueError, match="unknown lesson dataset"):
         lesson_path("medium")
+
+
+def test_three_processes_making_the_short_dataset_at_once(tmp_path):
+    """First use from 3 processes at once (the lessons' kernels, parallel ``vislam run``):
+    each writes its own temporary file and renames it into place, so all succeed and the
+    file is the recorded one, with no temporary left (no lock needed)."""
+    import os
+    import subprocess
+    import sys
+
+    env = dict(os.environ, VISLAM_DATA=str(tmp_path))
+    code = "from vislam_lib.data.lesson_sets import lesson_path; print(lesson_path('short'))"
+    procs = [subprocess.Popen([sys.executable, "-c", code], env=env, stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True) for _ in range(3)]
+    try:
+        results = [p.communicate(timeout=300) for p in procs]
+    finally:
+        for p in procs:
+            if p.poll() is None:
+                p.kill()
+    assert [p.returncode for p in procs] == [0, 0, 0], [r[1] for r in results]
+    assert {r[0].strip() for r in results} == {str(tmp_path / "short.npz")}
+    assert os.listdir(tmp_path) == ["short.npz"]
+    assert lesson_sets.sha256(tmp_path / "short.npz") == LESSONS["short"].sha256

@@ -1,21 +1,92 @@
 """The ``vislam`` command line (also ``python -m vislam_lib``).
 
-Each subcommand is one ``_cmd_*`` function and one ``_add_*`` parser builder; errors in
-the user's input are printed as one line and exit with status 2, never a traceback.
+Each subcommand is one ``_cmd_*`` function and one ``_add_*`` parser builder. Every failure
+is one line on stderr and a documented exit status (:data:`EXIT_CODES`), never a traceback
+(``vislam --debug ...`` shows it):
+
+====  ===================================================================================
+0     success
+2     bad input: a malformed file or argument (``InputError``/``ValueError``, ``DataError``,
+      a missing file); also a bad command line (argparse)
+3     the filter broke down (``FilterHealthError``): the message names the step, with a hint
+4     an output or file-system error (``OutputError``, any other ``OSError``)
+130   interrupted (SIGINT, Ctrl-C): no partial file is left, earlier results stay whole
+====  ===================================================================================
 """
 
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 
-__all__ = ["main"]
+__all__ = ["main", "build_parser", "EXIT_CODES"]
+
+EXIT_INPUT, EXIT_FILTER, EXIT_OUTPUT, EXIT_INTERRUPT = 2, 3, 4, 130
+EXIT_CODES = {0: "success", EXIT_INPUT: "bad input (a malformed file or argument)",
+              EXIT_FILTER: "the filter broke down (names the step, with a hint)",
+              EXIT_OUTPUT: "an output or file-system error",
+              EXIT_INTERRUPT: "interrupted (no partial file is left)"}
+
+
+class _Parser(argparse.ArgumentParser):
+    """argparse, but a bad command line is one line on stderr (and exit status 2)."""
+
+    def error(self, message):
+        self.exit(EXIT_INPUT, f"{self.prog}: error: {message} (see {self.prog} --help)\n")
+
+
+# ---------------------------------------------------------------- checked argument types
+def _number(text: str) -> float:
+    try:
+        x = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, found {text!r}") from None
+    if not math.isfinite(x):
+        raise argparse.ArgumentTypeError(f"expected a finite number, found {text!r}")
+    return x
+
+
+def _positive(text: str) -> float:
+    x = _number(text)
+    if not x > 0:
+        raise argparse.ArgumentTypeError(f"expected a finite number > 0, found {text!r}")
+    return x
+
+
+def _non_negative(text: str) -> float:
+    x = _number(text)
+    if not x >= 0:
+        raise argparse.ArgumentTypeError(f"expected a finite number >= 0, found {text!r}")
+    return x
+
+
+def _whole(low: int):
+    def parse(text: str) -> int:
+        try:
+            n = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a whole number >= {low}, found "
+                                             f"{text!r}") from None
+        if n < low:
+            raise argparse.ArgumentTypeError(f"expected a whole number >= {low}, found {text!r}")
+        return n
+
+    parse.__name__ = f"whole number >= {low}"
+    return parse
+
+
+def _rate(text: str) -> float:
+    x = _number(text)
+    if not 0 <= x < 1:
+        raise argparse.ArgumentTypeError(f"expected a number in [0, 1), found {text!r}")
+    return x
 
 
 def _add_execute(sub) -> None:
     p = sub.add_parser("execute", help="re-execute lesson notebooks and store their outputs")
     p.add_argument("notebooks", nargs="+", help="paths of .ipynb files, executed in place")
-    p.add_argument("--timeout", type=int, default=900, help="per-cell timeout in seconds")
+    p.add_argument("--timeout", type=_whole(1), default=900, help="per-cell timeout in seconds")
     p.set_defaults(func=_cmd_execute)
 
 
@@ -45,12 +116,13 @@ def _add_run(sub) -> None:
                    help="poses for --mode mapping (ground-truth needs a file with ground truth)")
     p.add_argument("--extrinsic", choices=["auto", "raw", "flip"], default="auto",
                    help="imu_T_cam as stored, flipped, or whichever is consistent (default)")
-    p.add_argument("--sigma-px", type=float, default=None,
+    p.add_argument("--sigma-px", type=_positive, default=None,
                    help="pixel noise std (default: the file's simulator value, else 2 px on real "
                    "data)")
-    p.add_argument("--sigma-v", type=float, default=None, help="velocity noise std, m/s")
-    p.add_argument("--sigma-w", type=float, default=None, help="angular rate noise std, rad/s")
-    p.add_argument("--max-age", type=int, default=5,
+    p.add_argument("--sigma-v", type=_positive, default=None, help="velocity noise std, m/s")
+    p.add_argument("--sigma-w", type=_positive, default=None,
+                   help="angular rate noise std, rad/s")
+    p.add_argument("--max-age", type=_whole(0), default=5,
                    help="steps without a sighting before a landmark is marginalized (default 5)")
     p.add_argument("--keep-all", action="store_true", help="never marginalize (teaching form)")
     p.add_argument("--invariant", action="store_true", help="the right-invariant EKF")
@@ -61,16 +133,33 @@ def _add_run(sub) -> None:
 def _cmd_run(args) -> int:
     from ..core.slam import SlamConfig
     from ..data import load
-    from ..data.lesson_sets import load_lesson
+    from ..data.lesson_sets import lesson_path, load_lesson
+    from ..data.npz_reader import extrinsic_note
     from .run_job import run
 
-    ds = load_lesson("short") if args.data is None else load(args.data, extrinsic=args.extrinsic)
+    if args.data is None:
+        ds, source = load_lesson("short", quiet=True), lesson_path("short", generate=False)
+    else:
+        ds = load(args.data, extrinsic=args.extrinsic, quiet=True)
+        source = args.data
     sigma_px = args.sigma_px
     if sigma_px is None:
         sigma_px = float(ds.meta.get("sigma_px", 2.0))
+        if not sigma_px > 0:
+            from ..data.errors import DataError
+
+            raise DataError(f"{source}: key 'meta_json': sigma_px = {sigma_px:g}, the pixel "
+                            "noise vislam run takes by default, must be > 0 for the filter "
+                            "(pass --sigma-px, e.g. --sigma-px 1)")
     config = SlamConfig(sigma_px=sigma_px, sigma_v=args.sigma_v, sigma_w=args.sigma_w,
                         max_age=None if args.keep_all else args.max_age,
                         invariant=args.invariant)
+    note = extrinsic_note(source, ds) if args.extrinsic == "auto" else ""
+
+    def ready():  # what load() says, once the input and --out have passed every check
+        if note:
+            print(note, file=sys.stderr)
+
     progress = None
     if not args.no_progress and args.mode == "slam":
         from functools import partial
@@ -78,11 +167,13 @@ def _cmd_run(args) -> int:
         from tqdm import tqdm
 
         progress = partial(tqdm, desc=f"{args.mode} {ds.name}", unit="step", mininterval=0.5)
-    summary = run(ds, args.mode, args.out, config=config, poses=args.poses, progress=progress)
+    summary = run(ds, args.mode, args.out, config=config, poses=args.poses, progress=progress,
+                  command=["vislam", *args.argv], source=source, on_ready=ready)
     keys = ["mode", "steps", "landmarks", "runtime_s", "realtime_factor", "ate_m",
             "ate_dead_reckoning_m", "rpe_m", "map_rmse_m", "mean_nees", "mean_nis",
             "gate_accept_share", "altitude_range_m", "median_reprojection_px"]
-    print(", ".join(f"{k} {summary[k]}" for k in keys if k in summary))
+    print(", ".join(f"{k} {'n/a' if summary[k] is None else summary[k]}"
+                    for k in keys if k in summary))
     print(f"wrote {args.out}/summary.json, trajectory.tum, trajectory.kitti and the figure")
     return 0
 
@@ -102,32 +193,40 @@ def _add_evaluate(sub) -> None:
                    help="format of both files (default: from the extensions)")
     p.add_argument("--align", choices=["se3", "sim3", "none"], default="se3",
                    help="Umeyama alignment before the ATE (default se3, as evo_ape -a)")
-    p.add_argument("--delta", type=float, default=1, help="RPE gap (default 1)")
+    p.add_argument("--delta", type=_positive, default=1, help="RPE gap (default 1)")
     p.add_argument("--delta-unit", choices=["frames", "meters"], default="frames",
                    help="unit of --delta (default frames)")
-    p.add_argument("--t-max-diff", type=float, default=0.01,
+    p.add_argument("--t-max-diff", type=_non_negative, default=0.01,
                    help="largest time difference (s) of two associated TUM poses (default 0.01)")
     p.add_argument("--json", action="store_true", help="print the numbers as JSON")
     p.set_defaults(func=_cmd_evaluate)
 
 
 def _cmd_evaluate(args) -> int:
-    import json
-
+    from ..core.errors import MetricsError
     from ..core.metrics import evaluate
-    from ..data.trajio import detect_format, read_trajectory
+    from ..data.trajio import TrajectoryFileError, detect_format, read_trajectory
+    from .outputs import nulls_for_undefined, strict_json
 
     fmts = [detect_format(path, args.format) for path in (args.est, args.gt)]
     est, gt = read_trajectory(args.est, fmts[0]), read_trajectory(args.gt, fmts[1])
+    for path, traj in ((args.est, est), (args.gt, gt)):
+        if len(traj.poses) < 2:
+            raise TrajectoryFileError(f"{path}: expected at least 2 poses to evaluate, found "
+                                      f"{len(traj.poses)}")
     by_time = fmts == ["tum", "tum"]
     delta = int(args.delta) if args.delta_unit == "frames" else args.delta
     if args.delta_unit == "frames" and args.delta != delta:
-        raise ValueError(f"--delta must be a whole number of frames, got {args.delta}")
-    ev = evaluate(est.poses, gt.poses, est.times if by_time else None,
-                  gt.times if by_time else None, align=args.align, delta=delta,
-                  delta_unit=args.delta_unit, t_max_diff=args.t_max_diff)
+        raise ValueError(f"--delta must be a whole number of frames, got {args.delta:g}")
+    try:
+        ev = evaluate(est.poses, gt.poses, est.times if by_time else None,
+                      gt.times if by_time else None, align=args.align, delta=delta,
+                      delta_unit=args.delta_unit, t_max_diff=args.t_max_diff)
+    except MetricsError as err:
+        raise MetricsError(f"{args.est} against {args.gt}: {err}") from None
     if args.json:
-        print(json.dumps(ev.as_dict() | {"est": args.est, "gt": args.gt}, indent=2))
+        print(strict_json(nulls_for_undefined(ev.as_dict() | {"est": args.est, "gt": args.gt},
+                                              _EVALUATE_REASONS), indent=2))
         return 0
     a, r, k = ev.ate, ev.rpe, ev.kitti
     print(f"est {args.est}: {ev.n_est} poses; gt {args.gt}: {ev.n_gt} poses; "
@@ -146,6 +245,14 @@ def _cmd_evaluate(args) -> int:
     return 0
 
 
+_NOT_FINITE = "undefined: the errors are not finite (the positions overflow)"
+_STATS_REASONS = dict.fromkeys(("rmse", "mean", "median", "std", "min", "max"), _NOT_FINITE)
+_EVALUATE_REASONS = {  # why a figure of vislam evaluate --json can be null
+    "ate_m": _STATS_REASONS, "rpe": {"trans_m": _STATS_REASONS, "rot_deg": _STATS_REASONS},
+    "kitti": dict.fromkeys(("t_err_pct", "r_err_deg_per_m"),
+                           "no segment of 100..800 m (the drive is shorter than 100 m)"),
+}
+
 _BUILDERS.append(_add_evaluate)
 
 
@@ -162,23 +269,38 @@ def _add_check(sub) -> None:
 
 
 def _cmd_check(args) -> int:
-    import json
-
     from ..data import EXTRINSIC_CANDIDATES, check_extrinsic, load
+    from .outputs import strict_json
 
     ds = load(args.file, extrinsic="raw", quiet=True)
     res = check_extrinsic(ds)
+    undefined = [k for k, v in res["medians"].items() if not math.isfinite(v)]
     if args.json:
-        print(json.dumps(dict(res, file=str(args.file), description=EXTRINSIC_CANDIDATES),
-                         indent=2))
+        out = dict(res, file=str(args.file), description=EXTRINSIC_CANDIDATES)
+        if undefined:
+            out["medians"] = {k: None if k in undefined else v for k, v in res["medians"].items()}
+            out["medians_reason"] = _medians_reason(res, undefined)
+        print(strict_json(out, indent=2))
         return 0
     print(ds.summary())
     print(f"frame-to-frame stereo reprojection error with the IMU twist "
           f"(median over {res['n_pairs']} pairs):")
     for name, what in EXTRINSIC_CANDIDATES.items():
         mark = "   <- chosen" if name == res["choice"] else ""
-        print(f"  {name:<12s}{res['medians'][name]:8.2f} px   {what}{mark}")
+        med = res["medians"][name]
+        shown = f"{med:8.2f}" if math.isfinite(med) else f"{'n/a':>8s}"
+        print(f"  {name:<12s}{shown} px   {what}{mark}")
+    if undefined:
+        print(f"  ({_medians_reason(res, undefined)})")
     return 0
+
+
+def _medians_reason(res, undefined) -> str:
+    if not res["n_pairs"]:
+        return ("no frame-to-frame pairs: no landmark is seen at two consecutive steps with a "
+                "disparity of at least 1 px; imu_T_cam is kept as stored")
+    return (f"{', '.join(undefined)}: more than half of the pairs reproject behind the camera "
+            "or to no finite pixel")
 
 
 _BUILDERS.append(_add_check)
@@ -194,8 +316,8 @@ def _add_simulate(sub) -> None:
         "(KITTI: 12 numbers a line; TUM: t x y z qx qy qz qw); the same arguments give the "
         "same file, bit for bit.")
     p.add_argument("--scenario", choices=SCENARIOS, default="urban")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--steps", type=int, default=None,
+    p.add_argument("--seed", type=_whole(0), default=0)
+    p.add_argument("--steps", type=_whole(2), default=None,
                    help="number of steps (default 1000; with --trajectory: all poses)")
     p.add_argument("--out", required=True, help="output .npz file")
     p.add_argument("--trajectory", help="take the ground-truth motion from this pose file")
@@ -205,21 +327,22 @@ def _add_simulate(sub) -> None:
                    help="poses of --trajectory are of an IMU-like body (x forward, z up; "
                    "default) or of an optical frame (z forward, y down: KITTI odometry "
                    "poses/XX.txt), re-expressed in the IMU convention")
-    p.add_argument("--dt", type=float, default=0.1,
+    p.add_argument("--dt", type=_positive, default=0.1,
                    help="time step (s) for KITTI pose files, which have no time stamps")
-    p.add_argument("--sigma-px", type=float, default=DEFAULT_SIGMA_PX)
-    p.add_argument("--sigma-v", type=float, default=DEFAULT_SIGMA_V, help="m/s")
-    p.add_argument("--sigma-w", type=float, default=DEFAULT_SIGMA_W, help="rad/s")
-    p.add_argument("--outlier-rate", type=float, default=0.0)
+    p.add_argument("--sigma-px", type=_non_negative, default=DEFAULT_SIGMA_PX,
+                   help="pixel noise std, px (0: perfect pixels)")
+    p.add_argument("--sigma-v", type=_non_negative, default=DEFAULT_SIGMA_V, help="m/s")
+    p.add_argument("--sigma-w", type=_non_negative, default=DEFAULT_SIGMA_W, help="rad/s")
+    p.add_argument("--outlier-rate", type=_rate, default=0.0)
     p.add_argument("--flip-extrinsic", action="store_true",
                    help="store diag(1,-1,-1,1) @ imu_T_cam, as the course's real 03 does")
-    p.add_argument("--gyro-bias", type=float, nargs=3, default=(0.0, 0.0, 0.0),
+    p.add_argument("--gyro-bias", type=_number, nargs=3, default=(0.0, 0.0, 0.0),
                    metavar=("WX", "WY", "WZ"), help="fault: rad/s added to the measured ω")
-    p.add_argument("--omega-rotation", type=float, nargs=3, default=(0.0, 0.0, 0.0),
+    p.add_argument("--omega-rotation", type=_number, nargs=3, default=(0.0, 0.0, 0.0),
                    metavar=("RX", "RY", "RZ"),
                    help="fault: ω reported in a frame rotated by exp(r^) from v's")
-    p.add_argument("--velocity-scale", type=float, default=1.0, help="fault: v_meas = s v")
-    p.add_argument("--time-offset", type=float, default=0.0,
+    p.add_argument("--velocity-scale", type=_number, default=1.0, help="fault: v_meas = s v")
+    p.add_argument("--time-offset", type=_number, default=0.0,
                    help="fault: velocities sampled at t + offset (s)")
     p.set_defaults(func=_cmd_simulate)
 
@@ -229,7 +352,9 @@ def _cmd_simulate(args) -> int:
 
     from ..data import save
     from ..data.sim import Faults, camera_to_imu_poses, simulate
+    from .outputs import OutputError, check_output_file
 
+    check_output_file(args.out)
     faults = Faults(gyro_bias=tuple(args.gyro_bias), omega_rotation=tuple(args.omega_rotation),
                     velocity_scale=args.velocity_scale, time_offset=args.time_offset)
     trajectory = times = None
@@ -240,6 +365,11 @@ def _cmd_simulate(args) -> int:
 
         fmt = detect_format(args.trajectory, args.format)
         traj = read_trajectory(args.trajectory, fmt)
+        if len(traj.poses) < 2:
+            from ..data.trajio import TrajectoryFileError
+
+            raise TrajectoryFileError(f"{args.trajectory}: expected at least 2 poses to "
+                                      f"simulate a drive, found {len(traj.poses)}")
         trajectory = traj.poses
         times = traj.times if fmt == "tum" else 1.5e9 + args.dt * np.arange(len(trajectory))
         if args.trajectory_frame == "camera":
@@ -250,7 +380,10 @@ def _cmd_simulate(args) -> int:
                   sigma_px=args.sigma_px, sigma_v=args.sigma_v, sigma_w=args.sigma_w,
                   outlier_rate=args.outlier_rate, flip_extrinsic=args.flip_extrinsic,
                   faults=faults, trajectory=trajectory, time_stamps=times)
-    save(args.out, ds)
+    try:
+        save(args.out, ds)
+    except OSError as err:
+        raise OutputError(f"--out {args.out}: cannot write it ({err.strerror or err})") from None
     print(f"{args.out}: {ds.summary()}; took {time.perf_counter() - t0:.1f} s")
     return 0
 
@@ -278,10 +411,22 @@ def _cmd_release(args) -> int:
     from ..course import release
 
     s = release(args.out, args.source, force=args.force)
+    _warn_kept(args, s.kept)
     n_ex = sum(len(ls.exercises) for ls in s.lessons) + len(s.library)
     print(f"{s.out}: {len(s.lessons)} notebooks, {n_ex} exercises "
           f"({len(s.library)} in the library), {s.points:g} points, {len(s.files)} files")
     return 0
+
+
+def _warn_kept(args, kept, show: int = 10) -> None:
+    """One line on stderr for each file --force kept (not written by an earlier release),
+    the first ``show`` of them, then a count."""
+    for rel in kept[:show]:
+        print(f"vislam {args.command}: warning: kept {rel} (not written by an earlier "
+              "release)", file=sys.stderr)
+    if len(kept) > show:
+        print(f"vislam {args.command}: warning: kept {len(kept) - show} more files not "
+              "written by an earlier release", file=sys.stderr)
 
 
 _BUILDERS.append(_add_release)
@@ -316,25 +461,55 @@ _BUILDERS.append(_add_nbgrader_source)
 
 
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
-        prog="vislam", description="Visual-inertial SLAM with an EKF on SE(3): lessons and tools."
+    parser = _Parser(
+        prog="vislam", description="Visual-inertial SLAM with an EKF on SE(3): lessons and tools.",
+        epilog="exit status: " + "; ".join(f"{k} {v}" for k, v in EXIT_CODES.items()),
     )
+    parser.add_argument("--debug", action="store_true",
+                        help="show the traceback of an error instead of one line")
     sub = parser.add_subparsers(dest="command", required=True)
     for add in _BUILDERS:
         add(sub)
+    for p in sub.choices.values():  # also after the command: vislam run --debug
+        p.add_argument("--debug", action="store_true", default=argparse.SUPPRESS,
+                       help="show the traceback of an error instead of one line")
     return parser
 
 
 def main(argv=None) -> int:
-    args = build_parser().parse_args(argv)
+    """Run one ``vislam`` command; returns its exit status (:data:`EXIT_CODES`)."""
+    argv = list(sys.argv[1:] if argv is None else argv)
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as exc:  # --help (0) or a bad command line (2, one line printed)
+        return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 2)
+    args.argv = argv
+    if args.debug:
+        return int(args.func(args) or 0)
+    from ..core.errors import FilterHealthError
+    from .outputs import OutputError
+
+    def say(kind: str, err) -> None:
+        print(f"vislam {args.command}: {kind}: {err}", file=sys.stderr)
+
     try:
         return int(args.func(args) or 0)
-    except ValueError as err:  # DataError, LieShapeError, ...: the user's input is wrong
-        print(f"vislam {args.command}: error: {err}", file=sys.stderr)
-        return 2
-    except FileNotFoundError as err:
-        print(f"vislam {args.command}: error: {err}", file=sys.stderr)
-        return 2
+    except KeyboardInterrupt:
+        print(f"vislam {args.command}: interrupted; no partial file is left (each result file "
+              "is the earlier one or the new one, whole)", file=sys.stderr)
+        return EXIT_INTERRUPT
+    except FilterHealthError as err:
+        say("the filter broke down", err)
+        return EXIT_FILTER
+    except OutputError as err:
+        say("output error", err)
+        return EXIT_OUTPUT
+    except (ValueError, FileNotFoundError) as err:  # InputError, DataError, ...: the input
+        say("error", err)
+        return EXIT_INPUT
+    except OSError as err:  # the file system (a full disk, no permission)
+        say("file-system error", err)
+        return EXIT_OUTPUT
 
 
 if __name__ == "__main__":  # pragma: no cover

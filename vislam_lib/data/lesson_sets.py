@@ -13,6 +13,11 @@ into the project's ``data/`` folder the first time they are asked for, or into
 Their sha256 is recorded in :data:`LESSONS` so a test can check that regenerating them gives
 the same bytes (on the same numpy and zlib; another platform may round a last bit
 differently, see ``data/README.md``).
+
+First use is safe from several processes at once (parallel ``vislam run`` calls, lesson
+kernels): each writes its own temporary file beside the target and renames it into place
+(:func:`vislam_lib.data.save`, :mod:`.atomic`), so a reader sees no file or the whole one
+and no lock is needed; the processes that raced write the same bytes.
 """
 
 from __future__ import annotations

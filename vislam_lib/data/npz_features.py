@@ -9,6 +9,7 @@ observation (CONTRIBUTING.md §2).
 from __future__ import annotations
 
 import zipfile
+from tokenize import TokenError
 
 import numpy as np
 
@@ -18,6 +19,10 @@ __all__ = ["CHUNK_BYTES", "dense_to_sparse"]
 
 CHUNK_BYTES = 1 << 24  # the features array is read and written in pieces of 16 MB
 _CHANNELS = ("uL", "vL", "uR", "vR")
+
+
+def _one_line(err) -> str:
+    return " ".join(str(err).split())
 
 
 def dense_to_sparse(zf: zipfile.ZipFile, member: str, path, key="features"):
@@ -45,8 +50,11 @@ def _read_header(fp, path, key):
             return np.lib.format.read_array_header_2_0(fp)
         # version 3.0 (utf8 field names): same layout as 2.0
         return np.lib.format.read_array_header_2_0(fp)
-    except ValueError as err:
-        fail(path, key, "a .npy array", f"an unreadable entry ({err})")
+    except (ValueError, SyntaxError, TokenError, TypeError, KeyError) as err:
+        # a damaged header: numpy parses it with ast/tokenize, which raise their own errors
+        # (a damaged zip member is the caller's to report: it names the member)
+        fail(path, key, "a .npy array", f"an unreadable entry ({type(err).__name__}: "
+             f"{_one_line(err)})")
 
 
 def _features_header(fp, path, key):

@@ -29,19 +29,22 @@ makes the file self-consistent; the course's real 03 file needs ``diag(1,-1,-1,1
 from __future__ import annotations
 
 import json
+import math
 import sys
 import zipfile
+import zlib
 from pathlib import Path
+from tokenize import TokenError
 
 import numpy as np
 
 from ..core.lie import LieShapeError, as_poses, inv_se3
 from .dataset import Dataset
-from .errors import DataFileNotFound, fail
+from .errors import DataError, DataFileNotFound, fail
 from .extrinsic import EXTRINSIC_CANDIDATES, check_extrinsic, extrinsic_candidates
 from .npz_features import dense_to_sparse
 
-__all__ = ["load"]
+__all__ = ["load", "extrinsic_note", "CORRUPT_ZIP"]
 
 _REQUIRED = ("time_stamps", "features", "linear_velocity", "K", "b")
 _ALIASES = {"angular_velocity": ("angular_velocity", "rotational_velocity"),
@@ -60,15 +63,34 @@ def load(path, extrinsic: str = "auto", *, quiet: bool = False, name: str | None
     if extrinsic not in ("auto", *EXTRINSIC_CANDIDATES):
         raise ValueError(f"load: extrinsic must be 'auto' or one of "
                          f"{list(EXTRINSIC_CANDIDATES)}, got {extrinsic!r}")
+    if isinstance(path, str) and not path.strip():
+        raise DataError(f"the path is empty ({path!r}): expected the path of a course .npz "
+                        "data file")
     path = Path(path)
     with _open_zip(path) as zf:
         members = _member_names(zf)
         try:
             npz = np.load(path, allow_pickle=False)
-        except (ValueError, OSError) as err:  # pragma: no cover - zip already opened fine
+        except (ValueError, OSError, *CORRUPT_ZIP) as err:  # pragma: no cover - zip opened
             fail(path, None, "an .npz archive", f"an unreadable file ({err})")
         with npz:
-            return _load_npz(path, zf, members, npz, extrinsic, quiet, name)
+            try:
+                return _load_npz(path, zf, members, npz, extrinsic, quiet, name)
+            except CORRUPT_ZIP as err:  # a member whose header or index is damaged
+                fail(path, None, "an intact .npz archive", f"a damaged zip archive ({err})")
+
+
+#: what :mod:`zipfile` and :mod:`zlib` raise on a damaged archive or member (flipped bytes,
+#: a truncated member, an unknown compression method)
+CORRUPT_ZIP = (zipfile.BadZipFile, zlib.error, EOFError, NotImplementedError)
+
+
+def corrupt_member(path, key, member, err):
+    """The one-line DataError of a zip member that cannot be read: names the file, the key
+    and the member."""
+    kind = type(err).__name__ if type(err).__module__ == "builtins" else \
+        f"{type(err).__module__}.{type(err).__name__}"
+    fail(path, key, "an intact zip member", f"a damaged member '{member}' ({kind}: {err})")
 
 
 def _open_zip(path: Path) -> zipfile.ZipFile:
@@ -79,7 +101,10 @@ def _open_zip(path: Path) -> zipfile.ZipFile:
         fail(path, None, "an .npz file", "a directory")
     try:
         return zipfile.ZipFile(path)
-    except zipfile.BadZipFile:
+    except OSError as err:  # no permission to read it, a device, ...
+        fail(path, None, "a readable .npz file", f"a file that cannot be read "
+             f"({err.strerror or err})")
+    except (*CORRUPT_ZIP, ValueError):
         with open(path, "rb") as fh:
             head = fh.read(6)
         found = "a .npy file (a single array)" if head == b"\x93NUMPY" else "not a zip archive"
@@ -101,13 +126,18 @@ def _load_npz(path, zf, members, npz, extrinsic, quiet, name):
     K = _read_intrinsics(npz, path)
     b = _read_baseline(npz, path)
     imu_T_cam = _read_extrinsic(npz, path, resolved["imu_T_cam"])
-    obs_step, obs_landmark, obs_z, M, T_f = dense_to_sparse(zf, members["features"], path)
+    _check_duplicates(npz, path, keys, T, imu_T_cam)
+    meta = _read_meta(npz, path) if "meta_json" in keys else {}
+    try:
+        obs_step, obs_landmark, obs_z, M, T_f = dense_to_sparse(zf, members["features"], path)
+    except CORRUPT_ZIP as err:
+        corrupt_member(path, "features", members["features"], err)
     if T_f != T:
         fail(path, "features", f"shape (4, M, {T}) (T from time_stamps)", f"T = {T_f}")
+    _check_pixels(obs_step, obs_landmark, obs_z, path, meta)
     gt_poses, gt_landmarks = _read_ground_truth(npz, path, keys, T, M)
     gt_outlier = (_read_outliers(npz, path, obs_step, obs_landmark, M)
                   if "gt_outlier" in keys else None)
-    meta = _read_meta(npz, path) if "meta_json" in keys else {}
     ds = Dataset(time_stamps=t, obs_step=obs_step, obs_landmark=obs_landmark, obs_z=obs_z,
                  n_landmarks=int(M), linear_velocity=v, angular_velocity=w, K=K, b=b,
                  imu_T_cam=imu_T_cam, gt_poses=gt_poses, gt_landmarks=gt_landmarks, meta=meta,
@@ -123,10 +153,22 @@ def _get(npz, path, key):
         if "allow_pickle" in str(err) or "Object arrays" in str(err):
             fail(path, key, "a numeric array (object arrays are refused: they can run code)",
                  "an object array")
-        fail(path, key, "a readable .npy array", f"an unreadable entry ({err})")
+        fail(path, key, "a readable .npy array", f"an unreadable entry ({_one_line(err)})")
+    except (*CORRUPT_ZIP, OSError) as err:
+        corrupt_member(path, key, f"{key}.npy", err)
+    except (SyntaxError, TokenError, TypeError, KeyError) as err:  # a damaged .npy header
+        fail(path, key, "a readable .npy array", f"an unreadable entry ({type(err).__name__}: "
+             f"{_one_line(err)})")
+    if not isinstance(a, np.ndarray):  # np.load hands back the raw bytes of a non-.npy member
+        fail(path, key, "a .npy array", f"a member '{key}.npy' that is not a .npy file (it "
+             "does not start with the .npy magic bytes)")
     if a.dtype.hasobject:
         fail(path, key, "a numeric array (object arrays are refused)", "an object array")
     return a
+
+
+def _one_line(err) -> str:
+    return " ".join(str(err).split())
 
 
 def _numeric(a, path, key, shape_text, ok):
@@ -194,6 +236,57 @@ def _read_baseline(npz, path) -> float:
     return b
 
 
+#: largest |imu_T_cam @ cam_T_imu - I| entry of a file that stores both (they must be inverses)
+DUPLICATE_TOL = 1e-6
+
+
+def _check_duplicates(npz, path, keys, T, imu_T_cam) -> None:
+    """A file that stores a key under both its names must store the same thing: both
+    ``angular_velocity`` and ``rotational_velocity`` equal, ``cam_T_imu`` the inverse of
+    ``imu_T_cam`` (within :data:`DUPLICATE_TOL`)."""
+    if {"imu_T_cam", "cam_T_imu"} <= keys:
+        other = _read_extrinsic(npz, path, "cam_T_imu")  # already inverted: an imu_T_cam
+        gap = float(np.max(np.abs(imu_T_cam - other)))
+        if not gap <= DUPLICATE_TOL:
+            fail(path, "cam_T_imu", f"the inverse of the file's imu_T_cam (it has both keys; "
+                 f"they must agree within {DUPLICATE_TOL:g})",
+                 f"a transform that differs by up to {gap:.3g} from it")
+    if {"angular_velocity", "rotational_velocity"} <= keys:
+        a = _read_velocity(npz, path, "angular_velocity", T)
+        b = _read_velocity(npz, path, "rotational_velocity", T)
+        if not np.allclose(a, b, rtol=1e-9, atol=1e-12):
+            gap = float(np.max(np.abs(a - b)))
+            fail(path, "rotational_velocity", "the same values as angular_velocity (the file "
+                 "has both names of the key)", f"values that differ by up to {gap:.3g}")
+
+
+#: negative pixel values down to this (px) are taken as noise of an observation at the image
+#: border (the simulator's files hold a few, down to about -3 px with σ = 1 px); the margin
+#: grows to 8 σ with the file's ``meta_json`` sigma_px
+NEGATIVE_MARGIN_PX = 10.0
+
+
+def _check_pixels(obs_step, obs_landmark, obs_z, path, meta) -> None:
+    """Observed pixels are >= 0, up to noise at the image border: a value below zero (other
+    than the -1 of an unobserved entry) is refused when it is a whole number (-2, -999: another
+    marker for "unobserved") or lies below the margin (:data:`NEGATIVE_MARGIN_PX`)."""
+    neg = obs_z < 0
+    if not neg.any():
+        return
+    margin = max(NEGATIVE_MARGIN_PX, 8.0 * float(meta.get("sigma_px", 0.0)))
+    z = obs_z
+    bad = neg & ((z < -margin) | (z == np.round(z)))
+    if bad.any():
+        i, c = np.argwhere(bad)[0]
+        fail(path, "features", f"pixel values >= 0, or -1 (all four) where unobserved (values "
+             f"down to -{margin:g} px are taken as noise at the image border)",
+             f"{_CHANNEL_NAMES[c]} = {float(z[i, c]):g} at landmark {int(obs_landmark[i])}, "
+             f"step {int(obs_step[i])} ({int(bad.sum())} such values)")
+
+
+_CHANNEL_NAMES = ("uL", "vL", "uR", "vR")
+
+
 def _read_extrinsic(npz, path, key) -> np.ndarray:
     """imu_T_cam (4, 4), a rigid transform: stored as ``imu_T_cam``, or its inverse as the
     older ``cam_T_imu``."""
@@ -255,7 +348,18 @@ def _read_meta(npz, path) -> dict:
         fail(path, "meta_json", "a JSON object", f"invalid JSON ({err})")
     if not isinstance(meta, dict):
         fail(path, "meta_json", "a JSON object", type(meta).__name__)
+    for k in NUMERIC_META:
+        if k in meta:
+            x = meta[k]
+            ok = isinstance(x, int | float) and not isinstance(x, bool) and math.isfinite(x)
+            if not (ok and x >= 0):
+                fail(path, "meta_json", f"{k} to be a finite number >= 0 (a noise std the "
+                     "filters use)", f"{k} = {json.dumps(x)}")
     return meta
+
+
+#: the ``meta_json`` entries the library reads as numbers (the simulator's noise levels)
+NUMERIC_META = ("sigma_px", "sigma_v", "sigma_w")
 
 
 # ---------------------------------------------------------------- the extrinsic
@@ -277,6 +381,18 @@ def _apply_extrinsic(ds: Dataset, path, extrinsic, quiet) -> Dataset:
     ds.imu_T_cam = extrinsic_candidates(stored)[choice]
     ds.meta = dict(meta, extrinsic_check=result)
     return ds
+
+
+def extrinsic_note(path, ds: Dataset) -> str:
+    """The line ``load(..., extrinsic="auto")`` prints to stderr: the chosen extrinsic and the
+    medians of the check (for a caller that loaded quietly and reports it later); "" when
+    the extrinsic was forced (``load`` prints nothing then)."""
+    result = ds.meta.get("extrinsic_check", {})
+    choice = result.get("choice", "raw")
+    if result.get("forced") or choice not in EXTRINSIC_CANDIDATES:
+        return ""
+    return (f"vislam: {Path(path).name}: extrinsic '{choice}' = "
+            f"{EXTRINSIC_CANDIDATES[choice]}; {_medians_text(result)}")
 
 
 def _medians_text(result) -> str:

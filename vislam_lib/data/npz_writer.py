@@ -10,6 +10,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .atomic import atomic_open
 from .dataset import Dataset
 from .npz_features import CHUNK_BYTES
 
@@ -25,15 +26,16 @@ def save(path, dataset: Dataset, *, features_dtype="float32") -> Path:
     ``gt_landmarks``, ``gt_outlier`` ((n, 2) int (step, landmark) pairs) and ``meta_json``
     when present. ``features`` is stored as ``features_dtype`` (float32 halves the size;
     the error is below 1e-4 px for images of KITTI size). The zip is written with a fixed
-    date (1980-01-01) and a fixed entry order, so equal datasets give equal bytes."""
+    date (1980-01-01) and a fixed entry order, so equal datasets give equal bytes. The file
+    is written atomically (:mod:`.atomic`: a temporary name unique to the process, then a
+    rename), so an interrupt or a parallel writer never leaves a part of it."""
     path = Path(path)
     entries = _course_entries(dataset) + _ground_truth_entries(dataset)
-    tmp = path.with_name(path.name + ".part")
-    with zipfile.ZipFile(tmp, "w", compression=zipfile.ZIP_DEFLATED) as zf:
+    with atomic_open(path, "w+b") as fh, \
+            zipfile.ZipFile(fh, "w", compression=zipfile.ZIP_DEFLATED) as zf:
         _write_features(zf, dataset, features_dtype)
         for key, a in entries:
             _write_array(zf, key, a)
-    tmp.replace(path)
     return path
 
 

@@ -296,16 +296,21 @@ def _check_arguments(outlier_rate, dropout, sigma_px, sigma_v, sigma_w) -> None:
         raise ValueError(f"simulate: outlier_rate must be in [0, 1), got {outlier_rate}")
     if not 0 < dropout <= 1:
         raise ValueError(f"simulate: dropout must be in (0, 1], got {dropout}")
-    if min(sigma_px, sigma_v, sigma_w) < 0:
-        raise ValueError("simulate: noise standard deviations must be >= 0")
+    for name, x in (("sigma_px", sigma_px), ("sigma_v", sigma_v), ("sigma_w", sigma_w)):
+        if not (isinstance(x, int | float | np.integer | np.floating) and not isinstance(x, bool)
+                and np.isfinite(x) and x >= 0):
+            raise ValueError(f"simulate: {name} must be a finite number >= 0 (a noise std), "
+                             f"got {x!r}")
 
 
 def _ground_truth(scenario, n_steps, trajectory, time_stamps, dt, rng):
     """Time stamps (T,), poses (T, 4, 4), true twists (T, 6) and the source's name: a built-in
     scenario, or the given trajectory re-integrated from its twists."""
     if trajectory is None:
-        if n_steps is None or n_steps < 2:
-            raise ValueError(f"simulate: n_steps must be >= 2, got {n_steps}")
+        if (n_steps is None or isinstance(n_steps, bool)
+                or not isinstance(n_steps, int | float | np.integer | np.floating)
+                or not float(n_steps).is_integer() or n_steps < 2):
+            raise ValueError(f"simulate: n_steps must be a whole number >= 2, got {n_steps!r}")
         stamps, gt, u = scenario_poses(scenario, int(n_steps), rng, dt)
         return stamps, gt, u, scenario
     P = np.asarray(trajectory, dtype=float)

@@ -24,6 +24,7 @@ import numpy as np
 
 from ..core.errors import TrajectoryFileError
 from ..core.lie import LieShapeError, as_poses
+from .atomic import atomic_open
 
 __all__ = [
     "Trajectory",
@@ -56,6 +57,7 @@ class Trajectory(NamedTuple):
 def detect_format(path, fmt: str | None = None) -> str:
     """'tum' or 'kitti': ``fmt`` if given, else from the extension (.tum/.txt -> TUM,
     .kitti -> KITTI)."""
+    _check_not_empty(path)
     if fmt is not None:
         f = str(fmt).lower()
         if f not in ("tum", "kitti"):
@@ -65,17 +67,44 @@ def detect_format(path, fmt: str | None = None) -> str:
     if ext not in _EXTENSIONS:
         raise TrajectoryFileError(
             f"{path}: cannot tell the trajectory format from the extension {ext!r} "
-            "(expected .tum, .txt or .kitti); pass fmt='tum' or fmt='kitti'"
+            "(expected .tum, .txt or .kitti); name the format: --format tum or --format kitti "
+            "on the command line (fmt='tum' or fmt='kitti' in Python)"
         )
     return _EXTENSIONS[ext]
+
+
+def _check_not_empty(path) -> None:
+    if isinstance(path, str) and not path.strip():
+        raise TrajectoryFileError(f"the path is empty ({path!r}): expected the path of a "
+                                  "TUM or KITTI trajectory file")
 
 
 def _read_rows(path, n_cols: int, what: str) -> tuple[np.ndarray, list[int]]:
     """Parse a white-space separated numeric file: (n, n_cols) floats and the 1-based
     line number of each row. Blank lines and lines starting with '#' are skipped."""
+    try:
+        return _parse_rows(path, n_cols, what)
+    except UnicodeDecodeError as err:
+        raise TrajectoryFileError(
+            f"{path}: not a text file (expected {what}, one pose a line, as UTF-8 text; found "
+            f"a byte {err.object[err.start:err.start + 1]!r} at offset {err.start} that is not "
+            "text)") from None
+    except IsADirectoryError:
+        raise TrajectoryFileError(f"{path}: expected a trajectory file, found a directory"
+                                  ) from None
+    except PermissionError as err:
+        raise TrajectoryFileError(f"{path}: expected a readable trajectory file, found one that "
+                                  f"cannot be read ({err.strerror})") from None
+
+
+def _parse_rows(path, n_cols: int, what: str) -> tuple[np.ndarray, list[int]]:
     rows, line_numbers = [], []
     with open(path, encoding="utf-8-sig") as f:  # utf-8-sig drops a byte-order mark
         for number, line in enumerate(f, start=1):
+            if "\x00" in line:
+                raise TrajectoryFileError(
+                    f"{path}, line {number}: not a text file (expected {what}, one pose a "
+                    "line; found a NUL byte)")
             s = line.strip()
             if not s or s.startswith("#"):
                 continue
@@ -160,7 +189,7 @@ def read_tum(path, rot_tol: float = ROT_TOL) -> Trajectory:
         i = back[0] + 1
         raise TrajectoryFileError(
             f"{path}, line {lines[i]}: expected time stamps that increase, "
-            f"found {times[i]!r} after {times[i - 1]!r}"
+            f"found {float(times[i])!r} after {float(times[i - 1])!r}"
         )
     poses = np.zeros((len(mat), 4, 4))
     poses[:, :3, :3] = Rotation.from_quat(q).as_matrix()  # scalar-last
@@ -178,7 +207,14 @@ def write_tum(path, times, poses, precision: int = 17) -> None:
     times = _check_times(times, len(poses), str(path))
     q = Rotation.from_matrix(poses[:, :3, :3]).as_quat()  # [qx, qy, qz, qw]
     mat = np.column_stack([times, poses[:, :3, 3], q])
-    np.savetxt(path, mat, fmt=_fmt(precision), delimiter=" ")
+    _savetxt(path, mat, precision)
+
+
+def _savetxt(path, mat, precision: int) -> None:
+    """``np.savetxt`` into ``path`` atomically (a temporary file, then a rename: an interrupt
+    leaves the old file or the whole new one, see :mod:`.atomic`)."""
+    with atomic_open(path, "wb") as fh:
+        np.savetxt(fh, mat, fmt=_fmt(precision), delimiter=" ")
 
 
 # ---------------------------------------------------------------- KITTI
@@ -201,7 +237,7 @@ def read_kitti(path, times=None, rot_tol: float = ROT_TOL) -> Trajectory:
 def write_kitti(path, poses, precision: int = 17) -> None:
     """Write (T, 4, 4) world_T_body poses as a KITTI file (the time stamps are lost)."""
     poses = _check_poses(poses, str(path), rot_tol=None)
-    np.savetxt(path, poses[:, :3, :].reshape(-1, 12), fmt=_fmt(precision), delimiter=" ")
+    _savetxt(path, poses[:, :3, :].reshape(-1, 12), precision)
 
 
 # ---------------------------------------------------------------- either

@@ -59,6 +59,55 @@ class SlamConfig:
     bias_prior_std: float = 0.02
     bias_walk: float = 1e-4
 
+    def __post_init__(self):
+        """Refuse values no run can use, each with a one-line :class:`InputError` naming the
+        field (noise levels: finite and >= 0; a zero pixel or motion noise is a legal,
+        degenerate filter that ``run_slam`` reports as a ``FilterHealthError``)."""
+        _number(self.sigma_px, "sigma_px")
+        for name in ("sigma_v", "sigma_w"):
+            if getattr(self, name) is not None:
+                _number(getattr(self, name), name)
+        _number(self.prior_std, "prior_std")
+        _number(self.bias_prior_std, "bias_prior_std")
+        _number(self.bias_walk, "bias_walk")
+        if self.gate is not None:
+            _number(self.gate, "gate", positive=True, what="a χ² threshold > 0, or None")
+        _whole(self.max_age, "max_age", 0,
+               "a whole number of steps >= 0, or None (keep every landmark)")
+        _whole(self.health_every, "health_every", 0, "a whole number of steps >= 0, or None")
+        _whole(self.blas_threads, "blas_threads", 1, "a whole number >= 1, or None")
+        if self.W is not None:
+            W = np.asarray(self.W)
+            if W.dtype.kind not in "fiu" or W.shape != (6, 6) or not np.isfinite(W).all():
+                raise InputError(f"SlamConfig.W must be a finite 6x6 array (or None), got "
+                                 f"dtype {W.dtype}, shape {W.shape}")
+        if not isinstance(self.limits, TriangulationLimits):
+            raise InputError(f"SlamConfig.limits must be a TriangulationLimits, got "
+                             f"{type(self.limits).__name__}")
+
+
+def _is_number(x) -> bool:
+    return isinstance(x, int | float | np.integer | np.floating) and not isinstance(
+        x, bool | np.bool_)
+
+
+def _number(x, name: str, positive: bool = False, what: str | None = None) -> None:
+    ok = _is_number(x) and np.isfinite(x) and (x > 0 if positive else x >= 0)
+    if not ok:
+        what = what or ("a finite number > 0" if positive else "a finite number >= 0")
+        raise InputError(f"SlamConfig.{name} must be {what}, got {_plain(x)!r}")
+
+
+def _plain(x):
+    """A numpy scalar as the Python number it holds (its repr has no ``np.float64(...)``)."""
+    return x.item() if isinstance(x, np.generic) else x
+
+
+def _whole(x, name: str, low: int, what: str) -> None:
+    if x is not None and not (isinstance(x, int | np.integer) and not isinstance(x, bool)
+                              and x >= low):
+        raise InputError(f"SlamConfig.{name} must be {what}, got {_plain(x)!r}")
+
 
 @dataclass
 class SlamResult:
