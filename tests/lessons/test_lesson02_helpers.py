@@ -1,7 +1,9 @@
 """Lesson 02's helpers: the Monte Carlo NEES of the prediction
-(vislam_lib.experiments.prediction_nees), the error plots (vislam_lib.lessons.figures.trajectories)
-and the W-scale / time-step widget (vislam_lib.lessons.widgets.lesson02)."""
+(vislam_lib.experiments.prediction_nees), the error plots (vislam_lib.lessons.figures.trajectories),
+the W-scale / time-step widget (vislam_lib.lessons.widgets.lesson02), and the growth of the
+position std with time (vislam_lib.experiments.covariance_growth, ``draw_growth``)."""
 
+import time
 from functools import partial
 
 import matplotlib.pyplot as plt
@@ -12,6 +14,7 @@ from vislam_lib.core import lie, metrics
 from vislam_lib.core.errors import InputError
 from vislam_lib.core.predict import dead_reckoning, motion_noise
 from vislam_lib.data.sim import simulate
+from vislam_lib.experiments import covariance_growth
 from vislam_lib.experiments.montecarlo import run_monte_carlo
 from vislam_lib.experiments.prediction_nees import (
     coarse_dead_reckoning,
@@ -19,7 +22,12 @@ from vislam_lib.experiments.prediction_nees import (
     prediction_nees_run,
 )
 from vislam_lib.lessons import figures
-from vislam_lib.lessons.widgets import draw_prediction, prediction_explorer
+from vislam_lib.lessons.widgets import (
+    draw_growth,
+    draw_prediction,
+    growth_explorer,
+    prediction_explorer,
+)
 
 
 @pytest.fixture(scope="module")
@@ -250,4 +258,110 @@ def test_prediction_explorer_sliders_call_the_drawing(drive):
 def test_prediction_explorer_default_drawing_runs(drive):
     box = prediction_explorer(drive)
     box.children[0].children[1].value = 3
+    assert plt.get_fignums() == []  # the callback closes its figure
+
+
+# ------------------------------------------------------------------ covariance growth (lesson 02)
+def test_straight_drive_std_is_dead_reckoning_of_a_straight_drive():
+    g = covariance_growth.straight_drive_std(10.0, 0.3, 0.05, horizon=20.0, tau=0.1)
+    assert g.t.shape == (200,) and np.allclose(g.t[[0, -1]], [0.1, 20.0])
+    twists = np.tile([10.0, 0, 0, 0, 0, 0], (201, 1))
+    tau = np.full(200, 0.1)
+    _, covs = dead_reckoning(twists, tau, W=motion_noise(0.3, 0.05, tau))
+    assert np.allclose(g.along**2, covs[1:, 0, 0]) and np.allclose(g.lateral**2, covs[1:, 1, 1])
+    assert np.allclose(g.vertical, g.lateral)  # pitch noise = heading noise
+    # along-track: only the speed noise, σ_v² τ t exactly
+    assert np.allclose(g.along**2, 0.3**2 * 0.1 * g.t)
+    assert (g.speed, g.sigma_v, g.sigma_w, g.tau) == (10.0, 0.3, 0.05, 0.1)
+
+
+@pytest.mark.parametrize("speed, sigma_w", [(10.0, 0.005), (5.0, 0.001), (30.0, 0.0005)])
+def test_knee_time_is_where_the_two_variances_meet(speed, sigma_w):
+    """Well after the first step, at t* the lateral variance is twice the along-track one
+    (the speed-noise part equals the heading part); slope ½ well before, 3/2 well after."""
+    knee = covariance_growth.knee_time(speed, 0.3, sigma_w)
+    assert np.isclose(knee, np.sqrt(3) * 0.3 / (speed * sigma_w))
+    g = covariance_growth.straight_drive_std(speed, 0.3, sigma_w, horizon=200 * knee)
+    k = np.argmin(np.abs(g.t - knee))
+    assert g.t[k] > 50 * g.tau
+    assert np.isclose(g.lateral[k] / g.along[k], np.sqrt(2), rtol=0.03)
+    slope = partial(covariance_growth.loglog_slope, g.t)
+    assert abs(slope(g.lateral, g.t[0], knee / 20) - 0.5) < 0.02
+    assert abs(slope(g.lateral, 20 * knee, g.t[-1]) - 1.5) < 0.03
+    assert abs(slope(g.along, g.t[0], g.t[-1]) - 0.5) < 1e-9
+
+
+def test_covariance_growth_bad_input():
+    assert covariance_growth.knee_time(0.0, 0.3, 0.05) == np.inf
+    with pytest.raises(InputError, match="sigma_w > 0"):
+        covariance_growth.straight_drive_std(10.0, 0.3, 0.0)
+    with pytest.raises(InputError, match="speed >= 0"):
+        covariance_growth.straight_drive_std(-1.0, 0.3, 0.05)
+    with pytest.raises(InputError, match="at least 10 steps"):
+        covariance_growth.straight_drive_std(10.0, 0.3, 0.05, horizon=0.5)
+    with pytest.raises(InputError, match="at least 2 samples"):
+        covariance_growth.loglog_slope([1.0, 2.0], [1.0, 2.0], 5, 10)
+
+
+def test_draw_reference_slopes():
+    fig, ax = plt.subplots()
+    t = np.logspace(-1, 3, 50)
+    lines = figures.draw_reference_slopes(ax, t, 0.1, 0.03)
+    assert [ln.get_label() for ln in lines] == ["∝ t^0.5", "∝ t^1", "∝ t^1.5"]
+    for ln, k in zip(lines, (0.5, 1.0, 1.5), strict=True):
+        assert np.allclose(ln.get_ydata(), 0.03 * (t / 0.1) ** k)
+    with pytest.raises(ValueError, match="t0, y0 > 0"):
+        figures.draw_reference_slopes(ax, t, 0.0, 1.0)
+    plt.close(fig)
+
+
+@pytest.mark.parametrize("sigma_w, speed, horizon", [(0.05, 10.0, 1000.0), (1e-4, 30.0, 1000.0),
+                                                     (0.1, 0.0, 10.0), (0.005, 10.0, 100.0)])
+def test_draw_growth_draws_the_std_and_the_knee(sigma_w, speed, horizon):
+    t0 = time.perf_counter()
+    fig = draw_growth(sigma_w, speed, horizon)
+    fig.canvas.draw()
+    seconds = time.perf_counter() - t0
+    (ax,) = fig.axes
+    g = covariance_growth.straight_drive_std(speed, 0.3, sigma_w, horizon)
+    assert np.allclose(_line(ax, "along-track σ").get_ydata(), g.along)
+    assert np.allclose(_line(ax, "lateral σ").get_xydata(), np.stack([g.t, g.lateral], axis=1))
+    assert np.allclose(_line(ax, "∝ t^1.5").get_ydata(), g.lateral[0] * (g.t / g.t[0]) ** 1.5)
+    assert ax.get_xscale() == ax.get_yscale() == "log"
+    knee = covariance_growth.knee_time(speed, 0.3, sigma_w)
+    knees = [ln for ln in ax.lines if ln.get_label().startswith("knee")]
+    if g.t[0] <= knee <= g.t[-1]:
+        (line,) = knees
+        assert line.get_label() == f"knee t* = {knee:.3g} s"
+        assert np.allclose(line.get_xdata(), knee)
+    else:
+        assert knees == []
+    late = covariance_growth.loglog_slope(g.t, g.lateral, g.t[-1] / 10, g.t[-1])
+    title = ax.get_title()
+    assert f"σ_ω = {sigma_w:.3g} rad/s" in title and f"v = {speed:g} m/s" in title
+    assert f"{late:.2f} over {g.t[-1] / 10:g}-{g.t[-1]:g} s" in title
+    plt.close(fig)
+    assert seconds < 1.0, f"draw_growth took {seconds:.2f} s; a widget must redraw within 1 s"
+
+
+def test_growth_explorer_sliders_call_the_drawing():
+    calls = []
+    box = growth_explorer(sigma_w=0.05, speed=10.0, horizon=1000.0,
+                          draw=lambda *a: calls.append(a))
+    sliders, _out = box.children
+    sw, speed, horizon = sliders.children
+    assert [s.description for s in (sw, speed, horizon)] == ["σ_ω (rad/s)", "v (m/s)",
+                                                             "horizon (s)"]
+    assert all(s.continuous_update is False for s in (sw, speed, horizon))
+    assert (sw.base, sw.min, sw.max) == (10, -4, -1) and (horizon.min, horizon.max) == (1, 3)
+    assert calls == [(0.05, 10.0, 1000.0, 0.3)]  # drawn once when built
+    sw.value = 0.005
+    speed.value = 20.0
+    horizon.value = 100.0
+    assert calls[-1] == (0.005, 20.0, 100.0, 0.3)
+
+
+def test_growth_explorer_default_drawing_runs():
+    box = growth_explorer(horizon=100.0)
+    box.children[0].children[0].value = 0.01
     assert plt.get_fignums() == []  # the callback closes its figure

@@ -131,3 +131,74 @@ def test_map_explorer_sliders_call_the_drawing(history):
     assert calls[-1] == (history, 10, 25.0)
     step.value = 99
     assert calls[-1] == (history, 99, 25.0)
+
+
+# ------------------------------------------------------------------ widget: the wrong dπ/dq
+K_S = np.array([[550.0, 0, 600, 0], [0, 550, 200, 0], [550, 0, 600, -330], [0, 550, 200, 0]])
+
+
+def test_misprinted_jacobians_are_the_errata():
+    from vislam_lib.core.camera import dpi_dq
+
+    q = np.array([[2.0, 1.5, 12.0, 1.0], [-1.0, 3.0, 40.0, 1.0]])
+    report = widgets.dpi_dq_as_printed(q)
+    assert np.allclose(report[:, 3, 2], -1.0 / (q[:, 1] * q[:, 2]))  # (1/q₃)(-q₄/q₂)
+    mask = np.ones((4, 4), bool)
+    mask[3, 2] = False
+    assert np.allclose(report[:, mask], dpi_dq(q)[:, mask])  # nothing else differs
+    assert np.allclose(widgets.dpi_dq_without_leading(q), q[:, 2, None, None] * dpi_dq(q))
+
+
+def test_jacobian_errors_against_depth():
+    from vislam_lib.experiments.projection_jacobian import jacobian_errors, pixel_shifts
+    from vislam_lib.lessons.widgets.lesson03 import JACOBIANS
+
+    depths = np.array([1.0, 1.5, 12.0, 60.0])
+    e = jacobian_errors(JACOBIANS, depths, x=2.0, y=1.5)
+    assert (e["dpi_dq (library)"] < 1e-8).all()
+    assert np.allclose(e["without the leading 1/q3"], depths - 1.0, atol=1e-7)  # q₃ J vs J
+    assert e["report: -q4/q2"][1] < 1e-8 < e["report: -q4/q2"][[0, 2, 3]].min()  # exact at q₃ = q₂
+    exact, lin = pixel_shifts(JACOBIANS, K_S, 20.0, x=2.0, y=1.5, move=0.02)
+    assert np.allclose(lin["dpi_dq (library)"], exact, rtol=0.05)
+    wrong = lin["report: -q4/q2"] - lin["dpi_dq (library)"]
+    assert np.allclose(wrong[[0, 1, 3]], 0.0) and abs(wrong[2]) > 0.5  # only u_R
+    assert np.allclose(lin["without the leading 1/q3"], 20.0 * lin["dpi_dq (library)"])
+
+
+def test_draw_jacobian_depth_draws_the_errors_quickly():
+    import time
+
+    from vislam_lib.experiments.projection_jacobian import jacobian_errors
+    from vislam_lib.lessons.widgets.lesson03 import JACOBIANS
+
+    t0 = time.perf_counter()
+    fig = widgets.draw_jacobian_depth(K_S, depth=12.0, y=1.5)
+    fig.canvas.draw()
+    assert time.perf_counter() - t0 < 1.0
+    ax_e, ax_p = fig.axes
+    lines = {ln.get_label(): ln for ln in ax_e.lines}
+    for label in JACOBIANS:
+        x, y = lines[label].get_data()
+        assert x.min() == 1.0 and x.max() == 60.0
+        expected = jacobian_errors({label: JACOBIANS[label]}, x)[label]
+        assert np.allclose(y, np.maximum(expected, 1e-16))
+    assert ax_e.get_yscale() == "log"
+    assert "0.33 (report)" in ax_e.get_title() and "11 (no 1/q3)" in ax_e.get_title()
+    assert [t.get_text() for t in ax_p.get_xticklabels()] == ["uL", "vL", "uR", "vR"]
+    assert len(ax_p.patches) == 4 * 4  # exact + three Jacobians, four pixels
+    assert "uR off by" in ax_p.get_title()
+    plt.close(fig)
+
+
+def test_jacobian_depth_explorer_sliders_call_the_drawing():
+    calls = []
+    box = widgets.jacobian_depth_explorer(K_S, depth=12.0, y=1.5,
+                                          draw=lambda K, d, y: calls.append((K, d, y)))
+    (row, _out) = box.children
+    depth, y = row.children
+    assert not depth.continuous_update and not y.continuous_update
+    assert (depth.min, depth.max) == (1.0, 60.0) and y.min > 0
+    assert calls[-1][1:] == (12.0, 1.5) and calls[-1][0] is K_S
+    depth.value = 45.0
+    y.value = 2.5
+    assert calls[-1][1:] == (45.0, 2.5)

@@ -84,3 +84,67 @@ def test_slam_noise_explorer_default_drawing_runs(small):
     box = widgets.slam_noise_explorer(small)
     box.children[0].children[0].value = 2.0
     assert plt.get_fignums() == []  # the callback closes its figure
+
+
+# ------------------------------------------------------------------ widget: the marginalization age
+@pytest.fixture(scope="module")
+def age_runs():
+    from vislam_lib.experiments.marginalization import max_age_sweep, miss_observations
+
+    gappy = miss_observations(subsample(simulate(n_steps=80, seed=3), every=4), 0.3, seed=1)
+    return gappy, max_age_sweep(gappy, ages=(1, 3, None))
+
+
+def test_miss_observations_and_the_sweep(age_runs, small):
+    from vislam_lib.core.metrics import ate
+    from vislam_lib.core.slam import SlamConfig
+    from vislam_lib.experiments.marginalization import miss_observations
+
+    assert miss_observations(small, 0.0).n_observations == small.n_observations
+    gappy, runs = age_runs
+    assert [r.label for r in runs] == ["1", "3", "keep all"]
+    res = run_slam(gappy, SlamConfig(max_age=1))
+    assert runs[0].ate == pytest.approx(ate(res.poses, gappy.gt_poses).rmse)
+    assert runs[0].reinitialized == res.stats["reinitialized"] > runs[-1].reinitialized == 0
+    assert runs[-1].max_state > runs[0].max_state
+    assert np.array_equal(runs[0].state_size, res.state_size)
+    with pytest.raises(ValueError, match="share"):
+        miss_observations(small, 1.0)
+
+
+def test_draw_max_age_draws_the_runs_quickly(age_runs):
+    import time
+
+    _, runs = age_runs
+    t0 = time.perf_counter()
+    fig = widgets.draw_max_age(runs, 3)
+    fig.canvas.draw()
+    assert time.perf_counter() - t0 < 1.0
+    ax_a, ax_n = fig.axes[:2]
+    assert np.allclose(_line(ax_a, "ATE").get_ydata(), [r.ate for r in runs])
+    ax_t = fig.axes[2]
+    assert np.allclose(_line(ax_t, "update time").get_ydata(), [r.ms_per_step for r in runs])
+    assert ax_t.get_yscale() == "log"
+    assert np.array_equal(_line(ax_n, "N, max_age=3").get_ydata(), runs[1].state_size)
+    assert np.array_equal(_line(ax_n, "N, keep all").get_ydata(), runs[2].state_size)
+    title = fig._suptitle.get_text()
+    assert f"ATE {runs[1].ate:.3f} m" in title and f"largest N = {runs[1].max_state}" in title
+    plt.close(fig)
+    fig = widgets.draw_max_age(runs, None)  # keep all: no second N line
+    assert [ln.get_label() for ln in fig.axes[1].lines] == ["N, max_age=keep all"]
+    assert "max_age = keep all" in fig._suptitle.get_text()
+    with pytest.raises(ValueError, match="max_age=7"):
+        widgets.draw_max_age(runs, 7)
+
+
+def test_max_age_explorer_slider_calls_the_drawing(age_runs):
+    _, runs = age_runs
+    calls = []
+    box = widgets.max_age_explorer(runs, max_age=3, draw=lambda r, a: calls.append((r, a)))
+    (row, _out) = box.children
+    (slider,) = row.children
+    assert slider.continuous_update is False
+    assert list(slider.options) == ["1", "3", "keep all"]
+    assert calls == [(runs, "3")]
+    slider.value = "keep all"
+    assert calls[-1] == (runs, "keep all")

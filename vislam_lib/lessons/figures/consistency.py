@@ -1,8 +1,9 @@
 """Lesson 05: consistency over Monte Carlo runs (the NIS histogram also in lessons 03, 06).
 
 ``plot_anees_sweep`` (ANEES against a parameter), ``draw_rms_error_vs_sigma`` (errors against
-the filter's σ) and ``plot_nis_histogram`` (NIS against the truncated χ² density,
-``core.metrics.truncated_chi2_pdf``).
+the filter's σ), ``plot_nis_histogram`` (NIS against the truncated χ² density,
+``core.metrics.truncated_chi2_pdf``) and ``draw_band_against_runs`` (the ANEES band against
+the number of runs, ``experiments.consistency_band.band_against_runs``).
 """
 
 from __future__ import annotations
@@ -12,7 +13,8 @@ import numpy as np
 from ...core.metrics import truncated_chi2_pdf
 from .common import figure_axes
 
-__all__ = ["plot_anees_sweep", "draw_rms_error_vs_sigma", "plot_nis_histogram"]
+__all__ = ["plot_anees_sweep", "draw_rms_error_vs_sigma", "plot_nis_histogram",
+           "draw_band_against_runs"]
 
 
 def plot_anees_sweep(values, anees: dict, band, dof: int = 6, xlabel: str = "",
@@ -96,3 +98,27 @@ def plot_nis_histogram(counts, bins, dof: int = 4, gate: float | None = None, ax
     if title:
         ax.set_title(title, fontsize=10)
     return fig, ax
+
+
+def draw_band_against_runs(ax, runs, lo, hi, dof: int = 6, approx=None):
+    """The band of the ANEES against the number of runs: the edges ``lo``, ``hi`` (n,) at
+    ``runs`` (n,) shaded (lines ``"band edges"``), the expected ``dof`` dashed and, with
+    ``approx`` (n,) the half-width of the normal approximation, ``dof ± approx`` dotted
+    (line ``"dof ± z·√(2·dof/R)"``); log x axis. Returns the list of lines it drew."""
+    runs = np.asarray(runs, dtype=float)
+    lo, hi = np.asarray(lo, dtype=float), np.asarray(hi, dtype=float)
+    ax.fill_between(runs, lo, hi, color="0.6", alpha=0.3, lw=0)
+    lines = ax.plot(runs, hi, color="0.25", lw=1.3, label="band edges")
+    lines += ax.plot(runs, lo, color="0.25", lw=1.3)
+    lines += ax.plot(runs, np.full_like(runs, float(dof)), color="0.3", ls="--", lw=1.0,
+                     label=f"expected {dof}")
+    if approx is not None:
+        approx = np.asarray(approx, dtype=float)
+        lines += ax.plot(runs, dof + approx, color="tab:green", ls=":", lw=1.5,
+                         label=f"{dof} ± z·√(2·{dof}/R)")
+        lines += ax.plot(runs, dof - approx, color="tab:green", ls=":", lw=1.5)
+    ax.set_xscale("log")
+    ax.set_xlabel("number of runs R")
+    ax.set_ylabel("ANEES")
+    ax.grid(alpha=0.3, which="both")
+    return lines

@@ -2,7 +2,8 @@
 
 ``axes_3d`` (a 3-D axes in metres), ``draw_frame`` (a pose as its three axes), the screw of a
 twist (``ScrewAxis``, ``screw_axis``, ``screw_path``) and its drawing ``draw_screw``, and
-``set_equal_3d`` (equal scales, so that rotations look like rotations).
+``set_equal_3d`` (equal scales, so that rotations look like rotations); ``draw_frame_2d``, a
+pose seen from above (its x and y axes in the world's x-y plane).
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ __all__ = [
     "screw_path",
     "draw_screw",
     "set_equal_3d",
+    "draw_frame_2d",
 ]
 
 FRAME_COLORS = ("tab:red", "tab:green", "tab:blue")  # x, y, z axes of a frame
@@ -145,3 +147,25 @@ def set_equal_3d(ax, points, margin: float = 0.3) -> None:
     ax.set_box_aspect((1, 1, 1))
     for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
         axis.set_major_locator(MaxNLocator(5))
+
+
+def draw_frame_2d(ax, T, length: float = 0.5, label: str | None = None, alpha: float = 1.0,
+                  linewidth: float = 2.0, marker: str = "o", color: str = "black") -> list:
+    """Draw the pose ``T`` (4, 4) from above on 2-D axes: its x and y axes projected on the
+    world's x-y plane (red, green arrows of ``length``) and its origin (a ``marker`` in
+    ``color``, labelled ``label`` for the legend).
+
+    Returns ``[origin, x arrow, y arrow]`` (a Line2D and two FancyArrow patches)."""
+    T = np.asarray(T, dtype=float)
+    if T.shape != (4, 4):
+        raise LieShapeError(f"draw_frame_2d: expected one pose of shape (4, 4), got {T.shape}")
+    o = T[:2, 3]
+    (origin,) = ax.plot([o[0]], [o[1]], marker=marker, color=color, ms=7, ls="none",
+                        alpha=alpha, label=label, zorder=3)
+    arrows = []
+    for k, axis_color in enumerate(FRAME_COLORS[:2]):
+        d = length * T[:2, k]
+        arrows.append(ax.arrow(o[0], o[1], d[0], d[1], color=axis_color, alpha=alpha,
+                               width=0.012 * linewidth * length, head_width=0.12 * length,
+                               length_includes_head=True, zorder=2))
+    return [origin, *arrows]

@@ -2,8 +2,9 @@
 
 ``plot_altitude`` (altitude over time, raw and with the best-fit plane removed,
 ``core.metrics.altitude_ranges``), ``draw_bias_estimate`` and ``plot_bias_estimate`` (a bias
-estimate inside its band, against the injected value). Their trajectory styles are in
-``TRAJECTORY_STYLES``.
+estimate inside its band, against the injected value), ``draw_against_sigma_px`` (a figure of
+a filter run against the pixel noise told to the filter, ``experiments.pixel_noise``). Their
+trajectory styles are in ``TRAJECTORY_STYLES``.
 """
 
 from __future__ import annotations
@@ -13,7 +14,7 @@ import numpy as np
 from ...core.metrics import altitude_ranges, plane_residual
 from .trajectories import AXIS_COLORS, TRAJECTORY_STYLES
 
-__all__ = ["plot_altitude", "draw_bias_estimate", "plot_bias_estimate"]
+__all__ = ["plot_altitude", "draw_bias_estimate", "plot_bias_estimate", "draw_against_sigma_px"]
 
 
 def plot_altitude(t, trajectories: dict, flat: bool = True, axes=None,
@@ -112,3 +113,29 @@ def plot_bias_estimate(t, est, std, truth=None, nsigma: float = 2.0, axes=None,
         axes[0].set_title(title, fontsize=10)
     fig.tight_layout()
     return fig, axes
+
+
+def draw_against_sigma_px(ax, sigmas, values, target: float | None = None,
+                          current: float | None = None, label: str = "",
+                          target_label: str = "", color: str = "tab:blue"):
+    """A figure of merit ``values`` (n,) of the runs told the pixel noise ``sigmas`` (n,),
+    line and markers (labelled ``label``), log x axis; ``target`` as a dashed black line
+    (labelled ``target_label``), the run at ``current`` ringed. Returns
+    ``(line, target_line, marker)`` (None where not drawn)."""
+    sigmas, values = np.asarray(sigmas, dtype=float), np.asarray(values, dtype=float)
+    if sigmas.shape != values.shape or sigmas.ndim != 1:
+        raise ValueError(f"draw_against_sigma_px: expected sigmas and values of one shape (n,), "
+                         f"got {sigmas.shape} and {values.shape}")
+    (line,) = ax.plot(sigmas, values, "o-", color=color, lw=1.3, ms=4, label=label)
+    target_line = marker = None
+    if target is not None:
+        target_line = ax.axhline(target, color="black", ls="--", lw=1.0, label=target_label)
+    if current is not None:
+        k = int(np.argmin(np.abs(sigmas - current)))
+        (marker,) = ax.plot(sigmas[k], values[k], "o", ms=11, mfc="none", mec="tab:red", mew=1.6)
+    ax.set_xscale("log")
+    ax.set_xticks(sigmas, [f"{s:g}" for s in sigmas])
+    ax.minorticks_off()
+    ax.set_xlabel("σ_px told to the filter (px)")
+    ax.grid(alpha=0.3, which="both")
+    return line, target_line, marker

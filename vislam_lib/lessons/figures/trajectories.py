@@ -5,6 +5,7 @@
   figure ``vislam run`` writes).
 - Errors over time (lesson 02, again in 05): ``AXIS_COLORS``, ``draw_error_band``,
   ``plot_position_error``, ``draw_nees``, ``plot_nees``.
+- Growth laws on log-log axes (lesson 02): ``draw_reference_slopes``.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ __all__ = [
     "plot_position_error",
     "draw_nees",
     "plot_nees",
+    "draw_reference_slopes",
 ]
 
 
@@ -210,3 +212,20 @@ def plot_nees(t, anees: dict, band, dof: int = 6, title: str | None = None, figs
         fig.suptitle(title)
     fig.tight_layout(rect=(0, 0.07, 1, 1))
     return fig, axes
+
+
+# ------------------------------------------------------------------ growth laws (log-log)
+def draw_reference_slopes(ax, t, t0: float, y0: float, slopes=(0.5, 1.0, 1.5)) -> list:
+    """Straight lines ``y0 · (t / t0)^k`` for each exponent ``k`` of ``slopes`` over the times
+    ``t`` (grey, dotted, labelled ``"∝ t^k"``): on log-log axes a curve that runs parallel to
+    one of them grows like ``t^k``. Returns the lines, in the order of ``slopes``."""
+    t = np.asarray(t, dtype=float)
+    if t.ndim != 1 or t.size < 2 or not np.all(t > 0) or t0 <= 0 or y0 <= 0:
+        raise ValueError(f"draw_reference_slopes: expected times (T,) > 0 and t0, y0 > 0, got "
+                         f"t of shape {t.shape}, t0 = {t0!r}, y0 = {y0!r}")
+    lines = []
+    for k, shade in zip(slopes, np.linspace(0.35, 0.65, len(slopes)), strict=True):
+        (line,) = ax.plot(t, y0 * (t / t0) ** k, color=str(round(shade, 2)), ls=":", lw=1.2,
+                          label=f"∝ t^{k:g}")
+        lines.append(line)
+    return lines

@@ -1,5 +1,7 @@
 """Lesson 04: SLAM under other noise models V and W, ``draw_slam_rerun`` and the sliders
-``slam_noise_explorer``; the runs are ``experiments.slam_reruns.rerun_slam``."""
+``slam_noise_explorer``; the runs are ``experiments.slam_reruns.rerun_slam``. How long to keep
+a landmark, ``draw_max_age`` and ``max_age_explorer``, over the precomputed runs of
+``experiments.marginalization.max_age_sweep``."""
 
 from __future__ import annotations
 
@@ -14,7 +16,7 @@ from ...experiments.slam_reruns import (
 from .. import figures
 from .common import explorer_box, redraw
 
-__all__ = ["draw_slam_rerun", "slam_noise_explorer"]
+__all__ = ["draw_slam_rerun", "slam_noise_explorer", "draw_max_age", "max_age_explorer"]
 
 
 def draw_slam_rerun(ds, sigma_px: float = 1.0, v_scale: float = 1.0, w_scale: float = 1.0):
@@ -84,5 +86,88 @@ def slam_noise_explorer(ds, sigma_px: float = 1.0, v_scale: float = 1.0,
 
     def show(sigma_px, v_scale, w_scale):
         return redraw(draw, draw_slam_rerun, ds, sigma_px, v_scale, w_scale)
+
+    return explorer_box(show, controls)
+
+
+# ------------------------------------------------------------------ the marginalization age
+def _pick(runs, max_age):
+    for run in runs:
+        if run.max_age == max_age or run.label == str(max_age):
+            return run
+    raise ValueError(f"no run with max_age={max_age!r}; the sweep has "
+                     f"{[r.label for r in runs]}")
+
+
+def draw_max_age(runs, max_age=5):
+    """The runs of ``experiments.marginalization.max_age_sweep`` (a list of ``WindowRun``),
+    the one with ``max_age`` highlighted (an int or its label; None or ``"keep all"``: every
+    landmark kept).
+
+    Left: the ATE (line ``"ATE"``) and the map RMSE against max_age, and, on a second axis
+    (log), the mean update time per step (line ``"update time"``). Right: the state size N
+    over the drive for the chosen run (line ``"N, max_age=..."``) and for keeping every
+    landmark, with that run's update time per step (ms, second axis). The title gives the
+    chosen run's numbers. Returns the Figure."""
+    import matplotlib.pyplot as plt
+    from matplotlib.ticker import FuncFormatter
+
+    run = _pick(runs, max_age)
+    x = np.arange(len(runs))
+    labels = [r.label for r in runs]
+    i = runs.index(run)
+    fig, (ax_a, ax_n) = plt.subplots(1, 2, figsize=(11.5, 4.3))
+    ax_a.plot(x, [r.ate for r in runs], "o-", color="tab:blue", label="ATE")
+    ax_a.plot(x, [r.map_rmse for r in runs], "s--", color="tab:purple", ms=4,
+              label="map RMSE")
+    ax_a.plot([i], [run.ate], "o", ms=12, mfc="none", mec="k")
+    ax_a.set_xticks(x, labels)
+    ax_a.set_xlabel("max_age (steps without an observation before a landmark is dropped)")
+    ax_a.set_ylabel("error (m)")
+    ax_a.set_ylim(bottom=0)
+    ax_a.grid(alpha=0.3)
+    ax_t = ax_a.twinx()
+    ax_t.plot(x, [r.ms_per_step for r in runs], "^-", color="tab:red", label="update time")
+    ax_t.plot([i], [run.ms_per_step], "^", ms=12, mfc="none", mec="k")
+    ax_t.set_yscale("log")
+    ax_t.yaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+    ax_t.yaxis.set_minor_formatter(FuncFormatter(lambda v, _: ""))
+    ax_t.set_ylabel("mean update time per step (ms)", color="tab:red")
+    lines = ax_a.get_lines()[:2] + ax_t.get_lines()[:1]
+    ax_a.legend(lines, [ln.get_label() for ln in lines], fontsize=8, loc="upper center")
+    steps = np.arange(len(run.state_size))
+    keep = next((r for r in runs if r.max_age is None), None)
+    if keep is not None and keep is not run:
+        ax_n.plot(steps, keep.state_size, color="0.6", lw=1, label="N, keep all")
+    ax_n.plot(steps, run.state_size, color="tab:blue", label=f"N, max_age={run.label}")
+    ax_n.set_xlabel("step")
+    ax_n.set_ylabel("state size N")
+    ax_n.grid(alpha=0.3)
+    ax_n.legend(fontsize=8, loc="upper left")
+    ax_m = ax_n.twinx()
+    ax_m.plot(steps, run.update_time * 1e3, ".", color="tab:red", ms=2, alpha=0.6)
+    ax_m.set_ylabel("update time of the step (ms)", color="tab:red")
+    ax_m.set_ylim(bottom=0)
+    fig.suptitle(f"max_age = {run.label}: ATE {run.ate:.3f} m, map RMSE {run.map_rmse:.2f} m, "
+                 f"{run.reinitialized} landmarks re-initialized, largest N = {run.max_state}, "
+                 f"{run.ms_per_step:.2f} ms per update", fontsize=10)
+    fig.tight_layout()
+    return fig
+
+
+def max_age_explorer(runs, max_age=5, draw=None):
+    """A slider over the ``max_age`` values of the precomputed ``runs`` (a ``max_age_sweep``),
+    by their labels ("1", ..., "keep all"), that redraws ``draw_max_age(runs, label)`` on
+    release. ``draw`` replaces the drawing callback (for tests). Returns an
+    ``ipywidgets.VBox``."""
+    import ipywidgets as ipw
+
+    controls = {"max_age": ipw.SelectionSlider(options=[r.label for r in runs],
+                                               value=_pick(runs, max_age).label,
+                                               description="max_age", continuous_update=False,
+                                               layout=ipw.Layout(width="50%"))}
+
+    def show(max_age):
+        return redraw(draw, draw_max_age, runs, max_age)
 
     return explorer_box(show, controls)
