@@ -14,7 +14,9 @@ from vislam_lib.cli import outputs, run_job
 from vislam_lib.cli.outputs import MANIFEST, RunOutputs, nulls_for_undefined, strict_json
 from vislam_lib.data import npz_writer
 
-RESULTS = {"trajectory.tum", "trajectory.kitti", "map.npz", "slam.png", "summary.json"}
+GROUND_TRUTH = ["ground_truth.tum", "ground_truth.kitti"]  # the small file has ground truth
+RESULTS = {"trajectory.tum", "trajectory.kitti", *GROUND_TRUTH, "map.npz", "slam.png",
+           "summary.json"}
 
 
 def no_temporaries(folder) -> bool:
@@ -34,8 +36,8 @@ def test_a_run_writes_its_files_and_the_manifest_last(earlier, small_file):
     assert set(os.listdir(earlier)) == RESULTS | {MANIFEST} and no_temporaries(earlier)
     manifest = strict_load((earlier / MANIFEST).read_text())
     assert manifest["written_by"] == "vislam run"
-    assert manifest["files"] == ["trajectory.tum", "trajectory.kitti", "map.npz", "slam.png",
-                                 "summary.json"]
+    assert manifest["files"] == ["trajectory.tum", "trajectory.kitti", *GROUND_TRUTH, "map.npz",
+                                 "slam.png", "summary.json"]
     assert manifest["command"][:3] == ["vislam", "run", str(small_file)]
     mtimes = {name: os.stat(earlier / name).st_mtime_ns for name in os.listdir(earlier)}
     assert mtimes[MANIFEST] >= max(mtimes.values())
@@ -57,11 +59,11 @@ def test_dead_reckoning_after_slam_leaves_no_stale_map_and_keeps_other_files(ear
     (earlier / "notes.txt").write_text("mine")
     code, out, err = call(["run", small_file, "--out", earlier, "--mode", "dead-reckoning"])
     assert code == 0, err
-    assert set(os.listdir(earlier)) == {"trajectory.tum", "trajectory.kitti", "trajectory.png",
-                                        "summary.json", MANIFEST, "notes.txt"}
+    assert set(os.listdir(earlier)) == {"trajectory.tum", "trajectory.kitti", *GROUND_TRUTH,
+                                        "trajectory.png", "summary.json", MANIFEST, "notes.txt"}
     assert (earlier / "notes.txt").read_text() == "mine"
     assert strict_load((earlier / MANIFEST).read_text())["files"] == [
-        "trajectory.tum", "trajectory.kitti", "trajectory.png", "summary.json"]
+        "trajectory.tum", "trajectory.kitti", *GROUND_TRUTH, "trajectory.png", "summary.json"]
 
 
 def test_only_run_files_named_by_the_manifest_are_ever_removed(earlier, small_file):
@@ -123,8 +125,8 @@ def test_interrupt_during_the_renames_is_held_back(earlier, small_file, monkeypa
     code, _, err = call(["run", small_file, "--out", earlier, "--mode", "dead-reckoning",
                          "--extrinsic", "raw"])
     assert code == 130 and "interrupted" in one_line(err)
-    assert set(os.listdir(earlier)) == {"trajectory.tum", "trajectory.kitti", "trajectory.png",
-                                        "summary.json", MANIFEST}
+    assert set(os.listdir(earlier)) == {"trajectory.tum", "trajectory.kitti", *GROUND_TRUTH,
+                                        "trajectory.png", "summary.json", MANIFEST}
 
 
 def test_disk_full_while_writing_is_exit_4_and_keeps_the_earlier_results(earlier, small_file,

@@ -19,8 +19,9 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+from pathlib import Path
 
-__all__ = ["main", "build_parser", "EXIT_CODES"]
+__all__ = ["main", "build_parser", "rpe_name", "EXIT_CODES"]
 
 EXIT_INPUT, EXIT_FILTER, EXIT_OUTPUT, EXIT_INTERRUPT = 2, 3, 4, 130
 EXIT_CODES = {0: "success", EXIT_INPUT: "bad input (a malformed file or argument)",
@@ -107,7 +108,9 @@ def _add_run(sub) -> None:
         "run", help="run SLAM (or mapping, or dead reckoning) on a data file: the main job",
         description="Run the joint EKF (default), landmark mapping or dead reckoning on a course "
         ".npz file, or on the short lesson dataset when no file is given. Writes "
-        "summary.json, trajectory.tum, trajectory.kitti, map.npz and a PNG figure into --out.")
+        "summary.json, trajectory.tum, trajectory.kitti, map.npz, a PNG figure and, with ground "
+        "truth, ground_truth.tum and ground_truth.kitti into --out, and the manifest "
+        "vislam-run.json last; prints a table of the figures of merit and the files written.")
     p.add_argument("data", nargs="?", default=None,
                    help="a course .npz file (default: the short lesson dataset, made on first use)")
     p.add_argument("--mode", choices=["slam", "mapping", "dead-reckoning"], default="slam")
@@ -135,7 +138,8 @@ def _cmd_run(args) -> int:
     from ..data import load
     from ..data.lesson_sets import lesson_path, load_lesson
     from ..data.npz_reader import extrinsic_note
-    from .run_job import run
+    from .outputs import MANIFEST
+    from .run_job import RPE_GAP, report, run
 
     if args.data is None:
         ds, source = load_lesson("short", quiet=True), lesson_path("short", generate=False)
@@ -169,13 +173,26 @@ def _cmd_run(args) -> int:
         progress = partial(tqdm, desc=f"{args.mode} {ds.name}", unit="step", mininterval=0.5)
     summary = run(ds, args.mode, args.out, config=config, poses=args.poses, progress=progress,
                   command=["vislam", *args.argv], source=source, on_ready=ready)
-    keys = ["mode", "steps", "landmarks", "runtime_s", "realtime_factor", "ate_m",
-            "ate_dead_reckoning_m", "rpe_m", "map_rmse_m", "mean_nees", "mean_nis",
-            "gate_accept_share", "altitude_range_m", "median_reprojection_px"]
-    print(", ".join(f"{k} {'n/a' if summary[k] is None else summary[k]}"
-                    for k in keys if k in summary))
-    print(f"wrote {args.out}/summary.json, trajectory.tum, trajectory.kitti and the figure")
+    for line in report(summary):
+        print(line)
+    print(f"wrote into {args.out}:")
+    for name in [*_manifest_files(args.out), MANIFEST]:
+        what = " (the manifest: these files and the command)" if name == MANIFEST else ""
+        print(f"  {Path(args.out) / name}{what}")
+    if "ate_m" in summary:
+        print(f"compare: vislam evaluate {Path(args.out) / 'trajectory.tum'} "
+              f"{Path(args.out) / 'ground_truth.tum'} --delta {RPE_GAP} (gives summary.json's "
+              f"ate_m and rpe_{RPE_GAP}frames_m)")
     return 0
+
+
+def _manifest_files(out) -> list[str]:
+    """The files the manifest of folder ``out`` names (written by the run just done)."""
+    import json
+
+    from .outputs import MANIFEST
+
+    return json.loads((Path(out) / MANIFEST).read_text(encoding="utf-8"))["files"]
 
 
 _BUILDERS.append(_add_run)
@@ -193,7 +210,9 @@ def _add_evaluate(sub) -> None:
                    help="format of both files (default: from the extensions)")
     p.add_argument("--align", choices=["se3", "sim3", "none"], default="se3",
                    help="Umeyama alignment before the ATE (default se3, as evo_ape -a)")
-    p.add_argument("--delta", type=_positive, default=1, help="RPE gap (default 1)")
+    p.add_argument("--delta", type=_positive, default=1,
+                   help="RPE gap (default 1); the RPE is named by it: rpe_1frames, "
+                   "rpe_10frames, rpe_100meters (vislam run's summary.json: rpe_10frames_m)")
     p.add_argument("--delta-unit", choices=["frames", "meters"], default="frames",
                    help="unit of --delta (default frames)")
     p.add_argument("--t-max-diff", type=_non_negative, default=0.01,
@@ -224,9 +243,13 @@ def _cmd_evaluate(args) -> int:
                       delta_unit=args.delta_unit, t_max_diff=args.t_max_diff)
     except MetricsError as err:
         raise MetricsError(f"{args.est} against {args.gt}: {err}") from None
+    rpe_key = rpe_name(ev.rpe.delta, ev.rpe.unit)
     if args.json:
-        print(strict_json(nulls_for_undefined(ev.as_dict() | {"est": args.est, "gt": args.gt},
-                                              _EVALUATE_REASONS), indent=2))
+        d = ev.as_dict() | {"est": args.est, "gt": args.gt}
+        d = {(rpe_key if key == "rpe" else key): value for key, value in d.items()}
+        reasons = {(rpe_key if key == "rpe" else key): value
+                   for key, value in _EVALUATE_REASONS.items()}
+        print(strict_json(nulls_for_undefined(d, reasons), indent=2))
         return 0
     a, r, k = ev.ate, ev.rpe, ev.kitti
     print(f"est {args.est}: {ev.n_est} poses; gt {args.gt}: {ev.n_gt} poses; "
@@ -234,7 +257,7 @@ def _cmd_evaluate(args) -> int:
     print(f"ATE ({a.align}{f', scale {a.s:.6g}' if a.align == 'sim3' else ''}): "
           f"rmse {a.rmse:.6g} m  mean {a.mean:.6g}  median {a.median:.6g}  max {a.max:.6g}")
     unit = "frames" if r.unit == "frames" else "m"
-    print(f"RPE (delta {r.delta} {unit}, {r.pairs.shape[0]} pairs): "
+    print(f"RPE {rpe_key} (delta {r.delta:g} {unit}, {r.pairs.shape[0]} pairs): "
           f"trans rmse {r.trans.rmse:.6g} m  mean {r.trans.mean:.6g}  max {r.trans.max:.6g}; "
           f"rot rmse {r.rot.rmse:.6g} deg  mean {r.rot.mean:.6g}  max {r.rot.max:.6g}")
     if k.n_segments:
@@ -243,6 +266,15 @@ def _cmd_evaluate(args) -> int:
     else:
         print("KITTI segments: none (the drive is shorter than 100 m)")
     return 0
+
+
+def rpe_name(delta, unit: str) -> str:
+    """The name of an RPE by its gap: ``rpe_1frames``, ``rpe_10frames``, ``rpe_100meters``.
+
+    >>> rpe_name(10, "frames"), rpe_name(2.5, "meters")
+    ('rpe_10frames', 'rpe_2.5meters')
+    """
+    return f"rpe_{float(delta):g}{unit}"
 
 
 _NOT_FINITE = "undefined: the errors are not finite (the positions overflow)"
@@ -320,6 +352,9 @@ def _add_simulate(sub) -> None:
     p.add_argument("--steps", type=_whole(2), default=None,
                    help="number of steps (default 1000; with --trajectory: all poses)")
     p.add_argument("--out", required=True, help="output .npz file")
+    p.add_argument("--ground-truth", metavar="FILE.tum|FILE.kitti", default=None,
+                   help="also write the true trajectory (world_T_imu) to this file, TUM or "
+                   "KITTI by its extension, for vislam evaluate")
     p.add_argument("--trajectory", help="take the ground-truth motion from this pose file")
     p.add_argument("--format", choices=["kitti", "tum"], default=None,
                    help="format of --trajectory (default: from its extension)")
@@ -355,6 +390,18 @@ def _cmd_simulate(args) -> int:
     from .outputs import OutputError, check_output_file
 
     check_output_file(args.out)
+    if args.ground_truth is not None:
+        import os
+
+        from ..data.trajio import TrajectoryFileError
+
+        gt_format = {".tum": "tum", ".txt": "tum", ".kitti": "kitti"}.get(
+            os.path.splitext(args.ground_truth)[1].lower())
+        if gt_format is None:
+            raise TrajectoryFileError(
+                f"--ground-truth {args.ground_truth}: expected a file name ending in .tum "
+                f"(or .txt) or .kitti, found {os.path.splitext(args.ground_truth)[1] or 'none'}")
+        check_output_file(args.ground_truth, "--ground-truth")
     faults = Faults(gyro_bias=tuple(args.gyro_bias), omega_rotation=tuple(args.omega_rotation),
                     velocity_scale=args.velocity_scale, time_offset=args.time_offset)
     trajectory = times = None
@@ -384,7 +431,19 @@ def _cmd_simulate(args) -> int:
         save(args.out, ds)
     except OSError as err:
         raise OutputError(f"--out {args.out}: cannot write it ({err.strerror or err})") from None
+    if args.ground_truth is not None:
+        from ..data.trajio import write_trajectory
+
+        try:
+            write_trajectory(args.ground_truth, ds.time_stamps if gt_format == "tum" else None,
+                             ds.gt_poses, gt_format)
+        except OSError as err:
+            raise OutputError(f"--ground-truth {args.ground_truth}: cannot write it "
+                              f"({err.strerror or err})") from None
     print(f"{args.out}: {ds.summary()}; took {time.perf_counter() - t0:.1f} s")
+    if args.ground_truth is not None:
+        print(f"{args.ground_truth}: the true trajectory, {len(ds.gt_poses)} poses "
+              f"({gt_format.upper()})")
     return 0
 
 
@@ -458,6 +517,27 @@ def _cmd_nbgrader_source(args) -> int:
 
 
 _BUILDERS.append(_add_nbgrader_source)
+
+
+def _add_lesson_path(sub) -> None:
+    p = sub.add_parser(
+        "lesson-path", help="draw the lesson path: each lesson with one of its figures",
+        description="Compose the lessons' stored figures (a code cell tagged 'lesson-path', "
+        "else the first PNG) into one picture, in lesson order.")
+    p.add_argument("--out", required=True, help="the PNG file to write")
+    p.add_argument("--notebooks", default="notebooks", help="folder of the NN_*.ipynb lessons")
+    p.set_defaults(func=_cmd_lesson_path)
+
+
+def _cmd_lesson_path(args) -> int:
+    from ..lessons.lesson_path import lesson_path_figure
+
+    fig = lesson_path_figure(args.notebooks, args.out)
+    print(f"wrote {args.out} ({len(fig.axes)} lessons)")
+    return 0
+
+
+_BUILDERS.append(_add_lesson_path)
 
 
 def build_parser() -> argparse.ArgumentParser:

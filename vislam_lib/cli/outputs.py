@@ -30,7 +30,8 @@ __all__ = ["MANIFEST", "RUN_FILES", "OutputError", "RunOutputs", "check_output_f
 MANIFEST = "vislam-run.json"
 """The manifest of a run's folder: ``{"written_by", "command", "files"}``, written last."""
 
-RUN_FILES = ("trajectory.tum", "trajectory.kitti", "map.npz", "trajectory.png", "map.png",
+RUN_FILES = ("trajectory.tum", "trajectory.kitti", "ground_truth.tum", "ground_truth.kitti",
+             "map.npz", "trajectory.png", "map.png",
              "slam.png", "summary.json")
 """Every file ``vislam run`` can write; only these names are ever removed from a folder."""
 

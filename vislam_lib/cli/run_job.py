@@ -1,10 +1,12 @@
 """The main job: run dead reckoning, mapping or SLAM on a dataset and write its results.
 
 ``run(ds, mode, out)`` writes into ``out``:
-``trajectory.tum``, ``trajectory.kitti`` (evo reads both), ``summary.json``, a PNG figure
-(``trajectory.png``, ``map.png`` or ``slam.png``) and, when a map is made, ``map.npz``; and,
-last, the manifest ``vislam-run.json`` that names them (:mod:`.outputs`). The folder is
-checked before the computation; the files are written whole or not at all, and an
+``trajectory.tum``, ``trajectory.kitti`` (evo reads both), with ground truth also
+``ground_truth.tum`` and ``ground_truth.kitti`` (so that ``vislam evaluate`` can compare the
+two), ``summary.json``, a PNG figure (``trajectory.png``, ``map.png`` or ``slam.png``) and,
+when a map is made, ``map.npz``; and, last, the manifest ``vislam-run.json`` that names them
+(:mod:`.outputs`); :func:`report` turns the summary into the table ``vislam run`` prints.
+The folder is checked before the computation; the files are written whole or not at all, and an
 interrupt leaves the previous run's set as it was. A file where nothing can be triangulated
 is refused (:class:`DataError`) before anything runs; a filter that breaks down raises
 :class:`FilterHealthError` naming the step, with a hint.
@@ -20,17 +22,21 @@ import numpy as np
 from ..core.camera import triangulate
 from ..core.errors import FilterHealthError
 from ..core.mapping import map_landmarks
-from ..core.metrics import ate, map_rmse, nees, real_data_figures, rpe
+from ..core.metrics import altitude_ranges, ate, map_rmse, nees, real_data_figures, rpe
 from ..core.predict import dead_reckoning, motion_noise
 from ..core.slam import SlamConfig, default_noise, run_slam
 from ..data.errors import DataError
 from ..data.trajio import write_kitti, write_tum
 from .outputs import RunOutputs, nulls_for_undefined, strict_json
 
-__all__ = ["MODES", "FIGURES", "REASONS", "run", "check_observations"]
+__all__ = ["MODES", "FIGURES", "GROUND_TRUTH_FILES", "REASONS", "RPE_GAP", "run",
+           "check_observations", "report"]
 
 MODES = ("slam", "mapping", "dead-reckoning")
 FIGURES = {"dead-reckoning": "trajectory.png", "mapping": "map.png", "slam": "slam.png"}
+GROUND_TRUTH_FILES = ("ground_truth.tum", "ground_truth.kitti")
+RPE_GAP = 10
+"""The gap (frames) of ``summary.json``'s RPE, named in its key ``rpe_10frames_m``."""
 
 REASONS = {  # why a figure of summary.json can be undefined (null)
     "mean_nis": "no observation was accepted",
@@ -39,6 +45,7 @@ REASONS = {  # why a figure of summary.json can be undefined (null)
     "map_rmse_m": "no landmark was initialized",
     "realtime_factor": "the run took no measurable time",
     "mean_nees": "the estimate's covariance is singular or not finite",
+    "mean_nees_dead_reckoning": "the dead-reckoning covariance is singular or not finite",
 }
 
 
@@ -109,6 +116,7 @@ def run(ds, mode: str = "slam", out="out", config: SlamConfig | None = None,
         check_observations(ds, config, source)
     outputs = RunOutputs(out, command)
     names = ["trajectory.tum", "trajectory.kitti"] + (
+        list(GROUND_TRUTH_FILES) if ds.has_ground_truth else []) + (
         ["map.npz"] if mode != "dead-reckoning" else []) + (
         [FIGURES[mode]] if figure else []) + ["summary.json"]
     outputs.prepare(names)
@@ -145,6 +153,8 @@ def _compute_and_stage(ds, mode, config, poses, progress, figure, outputs: RunOu
             summary.update(poses=poses, landmarks=res.n_initialized, observations_used=res.used,
                            observations_rejected=res.rejected_gate + res.rejected_geometry,
                            observations_rejected_gate=res.rejected_gate,
+                           gate_accept_share=res.used / (res.used + res.rejected_gate)
+                           if res.used + res.rejected_gate else float("nan"),
                            mean_nis=float(res.nis.mean()) if len(res.nis) else float("nan"))
         else:
             res = run_slam(ds, config, progress=progress, T0=T0)
@@ -161,28 +171,145 @@ def _compute_and_stage(ds, mode, config, poses, progress, figure, outputs: RunOu
     runtime = time.perf_counter() - start
     summary["runtime_s"] = runtime
     summary["realtime_factor"] = ds.duration / runtime if runtime > 0 else float("inf")
-    if gt is not None:
-        summary["ate_m"] = ate(est, gt).rmse
-        summary["rpe_m"] = rpe(est, gt, delta=10).trans.rmse
-        summary["ate_dead_reckoning_m"] = ate(dr, gt).rmse
-        if est_covs is not None:
-            summary["mean_nees"] = float(np.mean(nees(est[1:], est_covs[1:], gt[1:])))
-        if landmarks is not None and ds.gt_landmarks is not None:
-            summary["map_rmse_m"] = map_rmse(landmarks, ds.gt_landmarks)
+    summary.update(_trajectory_figures(ds, mode, est, est_covs, dr, dr_covs))
+    if landmarks is not None and gt is not None and ds.gt_landmarks is not None:
+        summary["map_rmse_m"] = map_rmse(landmarks, ds.gt_landmarks)
     outputs.stage("trajectory.tum", lambda p: write_tum(p, ds.time_stamps, est))
     outputs.stage("trajectory.kitti", lambda p: write_kitti(p, est))
+    if gt is not None:
+        outputs.stage("ground_truth.tum", lambda p: write_tum(p, ds.time_stamps, gt))
+        outputs.stage("ground_truth.kitti", lambda p: write_kitti(p, gt))
     if landmarks is not None:
         outputs.stage("map.npz", lambda p: np.savez(p, landmarks=landmarks, covariances=covs,
                                                     initialized=np.isfinite(landmarks[:, 0])))
+    summary = nulls_for_undefined(_round(summary), REASONS)
     if figure:
         from ..lessons.figures import save_run_figure
 
         label = {"dead-reckoning": "dead reckoning", "slam": "SLAM",
-                 "mapping": f"poses ({poses})"}[mode]
+                 "mapping": f"mapping ({poses} poses)"}[mode]
         outputs.stage(FIGURES[mode], lambda p: save_run_figure(
             p, ds, est, dead_reckoning=dr, landmarks=landmarks, covs=est_covs,
-            title=f"{ds.name}: {mode}", label=label))
-    summary = nulls_for_undefined(_round(summary), REASONS)
+            title=f"{ds.name}: {label}", label=label, figures=summary))
     text = strict_json(summary, indent=2) + "\n"
     outputs.stage("summary.json", lambda p: Path(p).write_text(text))
     return summary
+
+
+def _trajectory_figures(ds, mode, est, est_covs, dr, dr_covs) -> dict:
+    """ATE, RPE, final drift, mean NEES (against ground truth, when there is one) and the
+    altitude range of the estimate and of dead reckoning (and of the ground truth)."""
+    gt = ds.gt_poses
+    out = {}
+    if gt is not None:
+        out["ate_m"] = ate(est, gt).rmse
+        out[f"rpe_{RPE_GAP}frames_m"] = rpe(est, gt, delta=RPE_GAP).trans.rmse
+        out["ate_dead_reckoning_m"] = ate(dr, gt).rmse
+        out["final_drift_m"] = _drift(est, gt)
+        out["final_drift_dead_reckoning_m"] = _drift(dr, gt)
+        if est_covs is not None:
+            out["mean_nees"] = _mean_nees(est, est_covs, gt)
+        out["mean_nees_dead_reckoning"] = _mean_nees(dr, dr_covs, gt)
+    if ds.n_steps >= 3:
+        out["altitude_range_m"] = altitude_ranges(est)[0]
+        out["altitude_range_dead_reckoning_m"] = altitude_ranges(dr)[0]
+        if gt is not None:
+            out["altitude_range_ground_truth_m"] = altitude_ranges(gt)[0]
+    return out
+
+
+def _drift(est, gt) -> float:
+    """The distance (m) between the last estimated and the last true position."""
+    return float(np.linalg.norm(est[-1, :3, 3] - gt[-1, :3, 3]))
+
+
+def _mean_nees(est, covs, gt) -> float:
+    with np.errstate(all="ignore"):
+        return float(np.mean(nees(est[1:], covs[1:], gt[1:])))
+
+
+# ---------------------------------------------------------------- the table vislam run prints
+_ROW_LABELS = {"slam": "SLAM", "mapping": "mapping", "dead-reckoning": "dead reckoning"}
+_COLUMNS = ("ATE (m)", "drift (m)", "altitude range (m)", "accepted", "NEES (6 expected)")
+
+
+def _num(x) -> str:
+    """A figure rounded to what it can tell: 3 significant digits, no exponent below 1e5."""
+    if x is None or (isinstance(x, float) and not np.isfinite(x)):
+        return "n/a"
+    x = float(x)
+    if x == 0 or abs(x) >= 100:
+        return f"{x:.0f}"
+    return f"{x:.3g}" if abs(x) >= 1e-3 else f"{x:.1e}"
+
+
+def _share(x) -> str:
+    return "n/a" if x is None else f"{100 * x:.1f} %"
+
+
+def report(summary: dict) -> list[str]:
+    """The lines ``vislam run`` prints for ``summary`` (as written to ``summary.json``): a
+    table with one row per trajectory (dead reckoning; SLAM or mapping; the ground truth
+    when known) and columns ATE, final drift, altitude range, share of the observations the
+    gate accepted and mean NEES, then one line for each figure that needs a word: what it
+    means and which lesson explains it."""
+    from ..core.metrics import nees_band, nis_gate
+
+    mode = summary["mode"]
+    has_gt = "ate_m" in summary
+    g = summary.get
+    rows = [("dead reckoning", g("ate_dead_reckoning_m"), g("final_drift_dead_reckoning_m"),
+             g("altitude_range_dead_reckoning_m"), None, g("mean_nees_dead_reckoning"))]
+    if mode != "dead-reckoning":
+        label = _ROW_LABELS[mode] + (" (true poses)" if g("poses") == "ground-truth" else "")
+        rows.append((label, g("ate_m"), g("final_drift_m"), g("altitude_range_m"),
+                     g("gate_accept_share"), g("mean_nees")))
+    if has_gt:
+        rows.append(("ground truth", 0.0, 0.0, g("altitude_range_ground_truth_m"), None, None))
+    cells = [["", *_COLUMNS]] + [[r[0], _num(r[1]), _num(r[2]), _num(r[3]), _share(r[4]),
+                                  _num(r[5])] for r in rows]
+    widths = [max(len(row[k]) for row in cells) for k in range(len(_COLUMNS) + 1)]
+    lines = ["  ".join(c.ljust(w) if k == 0 else c.rjust(w)
+                       for k, (c, w) in enumerate(zip(row, widths, strict=True))).rstrip()
+             for row in cells]
+    lines.insert(1, "-" * len(lines[0]))
+    steps = f"{summary['steps']} steps, {_num(summary.get('duration_s'))} s of data"
+    lines.insert(0, f"{summary.get('data', '')}: {_ROW_LABELS[mode]}, {steps}")
+    if has_gt:
+        lines.append("ATE: the RMS position error after the best rigid alignment; drift: the "
+                     "distance from the last estimated to the last true position (lesson 05).")
+    else:
+        lines.append("no ground truth in this file: ATE, drift and NEES are n/a; the altitude "
+                     "range, the gate and the NIS judge the run instead (lesson 06).")
+        lines.append("altitude range: the spread of the world z; a car in a flat city stays "
+                     "within a few tens of metres, more is drift (lesson 06).")
+    if mode != "dead-reckoning" and g("gate_accept_share") is not None:
+        lines.append(f"accepted: the share of the tested observations inside the chi-square "
+                     f"gate ({nis_gate(4):.2f}, 95 %); the rest count as outliers (lesson 03).")
+    lo, hi = nees_band(6, runs=1)
+    nees_rows = [("dead reckoning", g("mean_nees_dead_reckoning"), "02")]
+    if mode != "dead-reckoning":
+        nees_rows.append((_ROW_LABELS[mode], g("mean_nees"), "05"))
+    for name, value, lesson in nees_rows:
+        if value is None:
+            continue
+        if value > hi:
+            verdict = "overconfident, its errors exceed what its covariance allows"
+        elif value < lo:
+            verdict = "pessimistic, its errors are smaller than its covariance says"
+        else:
+            verdict = "consistent, its errors are as large as its covariance says"
+        why = "measures why" if value > hi and lesson == "05" else "measures it"
+        lines.append(f"{name}: mean NEES {_num(value)} against 6 expected (one-run 95 % band "
+                     f"{lo:.2f}..{hi:.2f}): {verdict}; lesson {lesson} {why}.")
+    nis = g("mean_nis")
+    if nis is not None and not has_gt and mode != "dead-reckoning":
+        from scipy.stats import chi2
+
+        gate = nis_gate(4)
+        expected = 4 * chi2.cdf(gate, 6) / chi2.cdf(gate, 4)  # E[χ²₄ | χ²₄ < gate]
+        lines.append(f"mean NIS {_num(nis)} of the accepted observations against "
+                     f"{expected:.2f} expected behind the gate (4 without it): the residuals "
+                     f"are {'larger' if nis > expected else 'smaller'} than the filter predicts "
+                     "(lesson 05).")
+    return lines

@@ -1,8 +1,8 @@
 """Lessons 02-05 (and ``vislam run``): trajectories from above, errors against their uncertainty.
 
 - Top-down views: ``TRAJECTORY_STYLES`` (every lesson draws a series alike),
-  ``draw_ellipse_2d``, ``draw_trajectory_2d``, ``plot_topdown``, ``save_run_figure`` (the
-  figure ``vislam run`` writes).
+  ``draw_ellipse_2d``, ``draw_trajectory_2d``, ``plot_topdown``; the figure ``vislam run``
+  writes: ``run_figure_title``, ``draw_run_figure``, ``save_run_figure``.
 - Errors over time (lesson 02, again in 05): ``AXIS_COLORS``, ``draw_error_band``,
   ``plot_position_error``, ``draw_nees``, ``plot_nees``.
 - Growth laws on log-log axes (lesson 02): ``draw_reference_slopes``.
@@ -19,6 +19,8 @@ __all__ = [
     "draw_ellipse_2d",
     "draw_trajectory_2d",
     "plot_topdown",
+    "run_figure_title",
+    "draw_run_figure",
     "save_run_figure",
     "AXIS_COLORS",
     "draw_error_band",
@@ -108,10 +110,48 @@ def plot_topdown(trajectories: dict, covs: dict | None = None, landmarks=None, a
     return fig, ax
 
 
-def save_run_figure(path, ds, est, dead_reckoning=None, landmarks=None, covs=None,
-                    title: str | None = None, label: str = "estimate") -> None:
-    """The figure of ``vislam run``: estimate, dead reckoning, ground truth (when the data
-    has it) and the map, from above; written as PNG to ``path``."""
+def _merit(x, unit: str = "") -> str:
+    """A figure of merit for a title: 3 significant digits, "n/a" when undefined."""
+    if x is None or not np.isfinite(x):
+        return "n/a"
+    text = f"{x:.0f}" if x == 0 or abs(x) >= 100 else f"{x:.3g}"
+    return f"{text} {unit}".rstrip()
+
+
+def run_figure_title(figures: dict, label: str = "estimate") -> str:
+    """The line of figures of merit under the title of the ``vislam run`` figure, from the
+    run's summary ``figures``: with ground truth the ATE and final drift of dead reckoning
+    and of the estimate (and its mean NEES); without, the altitude range, the share the gate
+    accepted and the mean NIS (the figures that judge a run on real data)."""
+    g = figures.get
+    same = g("mode") == "dead-reckoning"
+    if g("ate_m") is not None or g("ate_dead_reckoning_m") is not None:
+        parts = [f"ATE: dead reckoning {_merit(g('ate_dead_reckoning_m'), 'm')}"
+                 + ("" if same else f", {label} {_merit(g('ate_m'), 'm')}"),
+                 f"final drift: dead reckoning {_merit(g('final_drift_dead_reckoning_m'), 'm')}"
+                 + ("" if same else f", {label} {_merit(g('final_drift_m'), 'm')}")]
+        if g("mean_nees") is not None and not same:
+            parts.append(f"mean NEES {_merit(g('mean_nees'))} (6 expected)")
+        return "   ·   ".join(parts)
+    parts = ["no ground truth",
+             f"altitude range: {label} {_merit(g('altitude_range_m'), 'm')}"
+             + ("" if same else f", dead reckoning "
+                f"{_merit(g('altitude_range_dead_reckoning_m'), 'm')}")]
+    if g("gate_accept_share") is not None:
+        parts.append(f"gate accepts {100 * g('gate_accept_share'):.1f} %")
+    if g("mean_nis") is not None:
+        parts.append(f"mean NIS {_merit(g('mean_nis'))} (4 expected before the gate)")
+    return "   ·   ".join(parts)
+
+
+def draw_run_figure(ds, est, dead_reckoning=None, landmarks=None, covs=None,
+                    title: str | None = None, label: str = "estimate", figures: dict | None = None):
+    """The figure of ``vislam run`` (a matplotlib ``Figure``, no pyplot): the figures of
+    merit under the title (:func:`run_figure_title` of the run's summary ``figures``); on
+    the left, from above, the estimate ``est`` (T, 4, 4) with its position ellipses from
+    ``covs``, dead reckoning, the ground truth (when ``ds`` has it) and the map; on the
+    right the altitude (world z) of each against time and, with ground truth, the position
+    error of dead reckoning and of the estimate against time (log scale)."""
     from matplotlib.figure import Figure  # no pyplot: works under any backend
 
     trajs = {}
@@ -120,10 +160,68 @@ def save_run_figure(path, ds, est, dead_reckoning=None, landmarks=None, covs=Non
     if dead_reckoning is not None and dead_reckoning is not est:
         trajs["dead reckoning"] = dead_reckoning
     trajs[label] = est
-    fig = Figure(figsize=(7, 6))
-    plot_topdown(trajs, covs={label: covs} if covs is not None else None,
-                 landmarks=landmarks, ax=fig.add_subplot(), title=title)
-    fig.savefig(path, dpi=110, bbox_inches="tight")
+    has_gt = ds.gt_poses is not None
+    fig = Figure(figsize=(13, 6.2), layout="constrained")
+    grid = fig.add_gridspec(2, 2, width_ratios=(1.1, 1))
+    top = fig.add_subplot(grid[:, 0])
+    if landmarks is not None:
+        lm = np.asarray(landmarks, dtype=float)
+        lm = lm[np.isfinite(lm[:, 0])]
+        # the map does not set the view (far landmarks would shrink the drive to a dot)
+        top.plot(lm[:, 0], lm[:, 1], ".", color="tab:green", ms=2, alpha=0.5,
+                 label=f"map ({len(lm)} landmarks)", scalex=False, scaley=False)
+    for name, poses in trajs.items():
+        draw_trajectory_2d(top, poses, name, covs=covs if name == label else None)
+    top.set_xlabel("x (m)")
+    top.set_ylabel("y (m)")
+    top.set_aspect("equal", adjustable="datalim")
+    top.grid(alpha=0.3)
+    top.legend(loc="best", fontsize=8)
+    top.set_title("from above (□ start, ○ end)", fontsize=10)
+    t = np.asarray(ds.time_stamps, dtype=float)
+    t = t - t[0]
+    alt = fig.add_subplot(grid[0, 1] if has_gt else grid[:, 1])
+    for name, poses in trajs.items():
+        alt.plot(t, np.asarray(poses)[:, 2, 3], lw=1.3, label=name,
+                 **TRAJECTORY_STYLES.get(name, {}))
+    alt.set_ylabel("altitude z (m)")
+    alt.set_title("altitude against time", fontsize=10)
+    alt.grid(alpha=0.3)
+    alt.legend(loc="best", fontsize=8)
+    if has_gt:
+        err = fig.add_subplot(grid[1, 1], sharex=alt)
+        gt_p = ds.gt_poses[:, :3, 3]
+        for name, poses in trajs.items():
+            if name == "ground truth":
+                continue
+            e = np.linalg.norm(np.asarray(poses)[:, :3, 3] - gt_p, axis=1)
+            e = np.where(e > 0, e, np.nan)  # log scale: the exact start is not drawn
+            err.plot(t, e, lw=1.3, label=name, **TRAJECTORY_STYLES.get(name, {}))
+        err.set_yscale("log")
+        err.set_ylabel("position error (m)")
+        err.set_title("distance to the ground truth against time", fontsize=10)
+        err.grid(alpha=0.3, which="both")
+        err.legend(loc="best", fontsize=8)
+        err.set_xlabel("time (s)")
+        alt.tick_params(labelbottom=False)
+    else:
+        alt.set_xlabel("time (s)")
+    lines = [title] if title else []
+    if figures:
+        lines.append(run_figure_title(figures, label))
+    if lines:
+        fig.suptitle("\n".join(lines), fontsize=11)
+    return fig
+
+
+def save_run_figure(path, ds, est, dead_reckoning=None, landmarks=None, covs=None,
+                    title: str | None = None, label: str = "estimate",
+                    figures: dict | None = None):
+    """Write :func:`draw_run_figure` as PNG to ``path`` (the figure ``vislam run`` writes);
+    returns the Figure."""
+    fig = draw_run_figure(ds, est, dead_reckoning, landmarks, covs, title, label, figures)
+    fig.savefig(path, dpi=110)
+    return fig
 
 
 # ------------------------------------------------------------------ errors over time
