@@ -402,11 +402,13 @@ def test_cli_evaluate_json_and_text(evo_files, capsys):
     ours = _ours(d, delta=15.0, delta_unit="meters")
     assert out["n_matched"] == 560 and out["matched_by"] == "time"
     assert out["ate_m"]["rmse"] == pytest.approx(ours.ate.rmse, abs=1e-12)
-    assert out["rpe"]["trans_m"]["rmse"] == pytest.approx(ours.rpe.trans.rmse, abs=1e-12)
+    assert "rpe" not in out  # the RPE is named by its gap
+    assert out["rpe_15meters"]["trans_m"]["rmse"] == pytest.approx(ours.rpe.trans.rmse, abs=1e-12)
     assert out["kitti"]["n_segments"] == ours.kitti.n_segments > 0
     assert main(["evaluate", str(d / "est.tum"), str(d / "gt.tum"), "--align", "sim3"]) == 0
     text = capsys.readouterr().out
-    assert "ATE (sim3, scale" in text and "RPE (delta 1 frames" in text and "KITTI" in text
+    assert "ATE (sim3, scale" in text and "KITTI" in text
+    assert "RPE rpe_1frames (delta 1 frames" in text
 
 
 def test_cli_evaluate_bad_files(tmp_path, capsys):
