@@ -56,11 +56,12 @@ def pi(q) -> np.ndarray:
 
 
 def dpi_dq(q) -> np.ndarray:
-    """Jacobian of π, (..., 4) -> (..., 4, 4):
-    ``(1/q₃) [[1,0,-q₁/q₃,0],[0,1,-q₂/q₃,0],[0,0,0,0],[0,0,-q₄/q₃,1]]``.
+    """Jacobian of π, (..., 4) -> (..., 4, 4): ``J[..., i, j] = ∂π_i/∂q_j`` at each
+    homogeneous optical-frame point q (lesson 03, section 2).
 
-    The report prints ``-q₄/q₂`` in the last row, and many solutions drop the leading
-    ``1/q₃``: both are wrong (the report's erratum 1)."""
+    The report's printed matrix is wrong in its last row, and many solutions lose a
+    factor common to every entry (the report's erratum 1): check against finite
+    differences."""
     q = np.asarray(q, dtype=float)
     ### BEGIN SOLUTION exercise="03.1"
     ### hint="build J (..., 4, 4), vectorized over the leading axes, as in the docstring.

@@ -3,7 +3,7 @@
 Nominal and perturbation kinematics over one step of length τ with body twist
 ``u = [v; ω]`` (CONTRIBUTING.md §1):
 
-    μ⁺ = μ exp(τ u^),   Σ⁺ = F Σ Fᵀ + W,   F = exp(-τ u⋏) = Ad(exp(-τ u^)).
+    μ⁺ = μ exp(τ u^),   Σ⁺ = F Σ Fᵀ + W,   F = exp(-τ u⋏)  (:func:`error_transition`).
 
 In a joint pose-and-landmark state only the pose rows and columns change:
 ``Σ_pp ← F Σ_pp Fᵀ + W`` and ``Σ_pm ← F Σ_pm`` — O(N) work, never an N x N F.
@@ -16,8 +16,8 @@ import numpy as np
 from .errors import InputError
 from .lie import adjoint, exp_se3, exp_so3, right_jacobian_se3
 
-__all__ = ["motion_noise", "predict_pose", "predict_joint", "dead_reckoning", "check_motion",
-           "gyro_bias_jacobian", "gyro_bias_transition"]
+__all__ = ["motion_noise", "error_transition", "predict_pose", "predict_joint", "dead_reckoning",
+           "check_motion", "gyro_bias_jacobian", "gyro_bias_transition"]
 
 
 def motion_noise(sigma_v: float, sigma_w: float, tau=1.0) -> np.ndarray:
@@ -55,18 +55,30 @@ def check_motion(twists, tau) -> tuple[np.ndarray, np.ndarray]:
     return twists, tau
 
 
+def error_transition(u, tau) -> np.ndarray:
+    """The error transition ``F = exp(-τ u⋏)`` (6, 6) of one step: ``δ⁺ = F δ`` when
+    ``T = μ exp(δ^)`` moves by ``exp(τ u^)``. Vectorized: twists u (..., 6) and step
+    lengths τ (scalar or (...,)) give (..., 6, 6). Every prediction of the library
+    (pose, joint state, dead reckoning, bias model) takes its F from here."""
+    u = np.asarray(u, dtype=float)
+    tau = np.asarray(tau, dtype=float)
+    ### BEGIN SOLUTION exercise="02.1"
+    ### hint="F = exp(-τ u⋏) without a 6x6 matrix exponential (lesson 01 relates exp of
+    ### the curly hat to a group operation), vectorized over leading axes"
+    return adjoint(exp_se3(-tau[..., None] * u))
+    ### END SOLUTION
+
+
 def predict_pose(mu, Sigma, u, tau: float, W):
     """One prediction of a pose-only state: μ (4, 4), Σ (6, 6), u (6,), τ > 0, W (6, 6).
-    Returns ``(μ exp(τ u^), F Σ Fᵀ + W)``."""
+    Returns ``(μ exp(τ u^), F Σ Fᵀ + W)``, F from :func:`error_transition`."""
     if not tau > 0:
         raise InputError(f"predict_pose: expected τ > 0, got {tau}")
     u = np.asarray(u, dtype=float)
     if not np.isfinite(u).all():
         raise InputError(f"predict_pose: velocities must be finite, got {u}")
-    ### BEGIN SOLUTION exercise="02.1" hint="μ exp(τ u^) and F Σ Fᵀ + W, F = Ad(exp(-τ u^))"
-    F = adjoint(exp_se3(-tau * u))
+    F = error_transition(u, tau)
     return mu @ exp_se3(tau * u), F @ Sigma @ F.T + W
-    ### END SOLUTION
 
 
 def predict_joint(mu, Sigma, u, tau: float, W, n: int | None = None):
@@ -76,7 +88,7 @@ def predict_joint(mu, Sigma, u, tau: float, W, n: int | None = None):
     if not tau > 0:
         raise InputError(f"predict_joint: expected τ > 0, got {tau}")
     n = Sigma.shape[0] if n is None else n
-    F = adjoint(exp_se3(-tau * np.asarray(u, dtype=float)))
+    F = error_transition(u, tau)
     Spm = F @ Sigma[:6, 6:n]
     Sigma[:6, :6] = F @ Sigma[:6, :6] @ F.T + W
     Sigma[:6, 6:n] = Spm
@@ -101,7 +113,7 @@ def dead_reckoning(twists, tau, W=None, T0=None, Sigma0=None):
     if Sigma0 is not None:
         covs[0] = Sigma0
     Wt = np.broadcast_to(np.zeros((6, 6)) if W is None else np.asarray(W, float), (T - 1, 6, 6))
-    F = adjoint(exp_se3(-tau[:, None] * twists[:-1]))
+    F = error_transition(twists[:-1], tau)
     for t in range(T - 1):
         covs[t + 1] = F[t] @ covs[t] @ F[t].T + Wt[t]
     return poses, covs
@@ -114,7 +126,7 @@ def gyro_bias_jacobian(u, tau: float, omega_rotation=None) -> np.ndarray:
     the prediction ``T⁺ = T exp(τ u(b)^)``. With ``T = μ exp(ξ^)`` and ``b = b̂ + δb``,
     ``u(b) = û - [0; Rᵀ δb]`` and ``exp(τ(û + η)^) ≈ exp(τ û^) exp((τ J_r(τû) η)^)``, so
 
-        ``ξ⁺ = F ξ + G δb``,  ``F = exp(-τ û⋏) = Ad(exp(-τ û^))``,
+        ``ξ⁺ = F ξ + G δb``,  ``F = exp(-τ û⋏)`` (:func:`error_transition`),
         ``G = -τ J_r(τû) [0; Rᵀ]``  (first order in τ: ``G ≈ -τ [0; Rᵀ]``).
 
     u is the corrected twist û (6,), τ > 0.
@@ -139,7 +151,7 @@ def gyro_bias_transition(u, tau: float, omega_rotation=None) -> np.ndarray:
     ``[[F, G], [0, I]]`` (see :func:`gyro_bias_jacobian`). A filter adds
     ``W`` to the pose block and ``Q_b τ`` to the bias block."""
     Phi = np.eye(9)
-    Phi[:6, :6] = adjoint(exp_se3(-tau * np.asarray(u, float)))
+    Phi[:6, :6] = error_transition(u, tau)
     Phi[:6, 6:] = gyro_bias_jacobian(u, tau, omega_rotation)
     return Phi
 
