@@ -1,35 +1,38 @@
-"""What the real course file 03 needs beyond the report's model, as data fixes.
+"""A file's own measured model: the corrections its diagnosis found significant, and the filter.
 
-:mod:`vislam_lib.experiments.diagnose` measures four faults and one unphysical input of the
-real 03 from its stereo observations (``benchmarks/real_data_diagnosis.py`` prints the
-evidence, CONTRIBUTING.md §7 sums it up):
+:func:`vislam_lib.experiments.diagnose.diagnose` measures on one file what the report's model
+misses (``benchmarks/real_data_diagnosis.py`` prints the evidence for the real 03,
+CONTRIBUTING.md §7 sums it up). :func:`measured_model` turns a :class:`Diagnosis` into
 
-A. repeated frames: at 153 of 1009 steps every tracked landmark keeps exactly the pixels of
-   the step before; the camera did not move there, while the velocities say 1.3 m;
-B. the velocity sample of step k+1 drives k -> k+1 (a one-sample offset);
-C. a gyro bias of about -0.01 rad/s on every axis (a filter state: ``SlamConfig(gyro_bias=True)``);
-D. a disparity offset of +0.389 px (a stereo calibration fault);
-E. the measured sideways and vertical velocities fit the camera worse than zero does (a car
-   does not slide: the non-holonomic constraint), 2.10 -> 1.94 px frame to frame.
+- :class:`Corrections`, the data fixes found significant (repeated frames held still, the
+  velocity sample shift and time offset, the gyro bias's mean, an ω rotation, a velocity
+  scale, a residual extrinsic rotation, the disparity offset), applied by
+  :meth:`Corrections.apply` (:func:`correct_course_data`);
+- the :class:`SlamConfig` of the measured noise levels, with a gyro-bias state when the bias
+  is significant: its prior mean is the fit's (taken off ω in the data, which is the same
+  thing) and its prior std the fit's 1σ.
 
-:func:`correct_course_data` applies A, B, D and E to a Dataset; C is estimated by the filter
-(:func:`real_data_config` is the filter the series runs on the real 03).
+Every value comes from the file; nothing measured on one file is a default here.
 """
 
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from ..core.slam import SlamConfig
 from ..data import Dataset
-from .diagnose import MotionModel, corrected_twists, frame_pairs, with_disparity_offset
+from .diagnose import (
+    PARAMETERS,
+    Diagnosis,
+    MotionModel,
+    corrected_twists,
+    frame_pairs,
+    with_disparity_offset,
+)
 
-__all__ = ["REAL_03_DISPARITY_OFFSET", "repeated_steps", "correct_course_data",
-           "real_data_config"]
-
-REAL_03_DISPARITY_OFFSET = 0.389  # px, measured on the real 03 (± 0.006)
+__all__ = ["repeated_steps", "correct_course_data", "Corrections", "measured_model"]
 
 
 def repeated_steps(ds: Dataset) -> np.ndarray:
@@ -40,30 +43,28 @@ def repeated_steps(ds: Dataset) -> np.ndarray:
     return rep
 
 
-def correct_course_data(ds: Dataset, sample_shift: int = 1, hold_repeated: bool = True,
-                        disparity_offset: float = REAL_03_DISPARITY_OFFSET,
-                        zero_lateral: bool = True) -> Dataset:
-    """A copy of a course Dataset with faults A, B and D fixed:
+def correct_course_data(ds: Dataset, *, model: MotionModel, disparity_offset: float,
+                        hold_repeated: bool, zero_lateral: bool = False) -> Dataset:
+    """A copy of a course Dataset with the given corrections (every value explicit):
 
-    - ``sample_shift``: the twist that drives step k -> k+1 is the sample k + shift;
+    - ``model``: the twist that drives step k -> k+1 is ``corrected_twists(ds, model)`` (its
+      sample shift, time offset, gyro bias, rotations and velocity scale);
     - ``hold_repeated``: across a repeated frame (step t repeats t-1) the IMU does not move
       (twist t-1 -> t set to 0) and the stale copy of the observations at t is dropped;
     - ``disparity_offset`` (px): ``uR ← uR - c``, so that every disparity grows by c;
-    - ``zero_lateral``: v_y = v_z = 0 (IMU frame: y left, z up).
+    - ``zero_lateral``: v_y = v_z = 0 (IMU frame: y left, z up; a car does not slide).
 
     The time stamps and landmark numbering are unchanged, so results line up with the raw
     file step for step."""
-    out = ds
-    if disparity_offset:
-        out = with_disparity_offset(out, disparity_offset)
-    u = corrected_twists(out, MotionModel(sample_shift=int(sample_shift)))  # (T-1, 6)
+    out = with_disparity_offset(ds, disparity_offset) if disparity_offset else ds
+    u = corrected_twists(out, model)  # (T-1, 6)
     rep = repeated_steps(ds) if hold_repeated else np.zeros(ds.n_steps, dtype=bool)
     u[rep[1:]] = 0.0
     if zero_lateral:
         u[:, 1:3] = 0.0
     twists = np.concatenate([u, ds.twists[-1:]], axis=0)
     keep = ~rep[out.obs_step]
-    meta = {**out.meta, "corrections": {"sample_shift": int(sample_shift),
+    meta = {**out.meta, "corrections": {"model": _model_dict(model),
                                         "repeated_steps": int(rep.sum()),
                                         "zero_lateral": bool(zero_lateral),
                                         "disparity_offset": float(disparity_offset)}}
@@ -74,10 +75,101 @@ def correct_course_data(ds: Dataset, sample_shift: int = 1, hold_repeated: bool 
                    meta=meta, name=f"{ds.name}-corrected")
 
 
-def real_data_config(**overrides) -> SlamConfig:
-    """The joint EKF the series runs on the corrected real 03: a gyro-bias state (prior
-    0.015 rad/s, random walk 5e-4 rad/s/√s), σ_v = 0.5 m/s and σ_ω = 0.014 rad/s (the
-    diagnosis: the gyro's noise seen against the camera), σ_px = 1 px."""
-    base = dict(sigma_px=1.0, sigma_v=0.5, sigma_w=0.014, gyro_bias=True,
-                bias_prior_std=0.015, bias_walk=5e-4)
-    return SlamConfig(**{**base, **overrides})
+def _model_dict(model: MotionModel) -> dict:
+    return {k: (v.tolist() if v.size > 1 else float(v[0])) for k, v in model.as_dict().items()}
+
+
+@dataclass
+class Corrections:
+    """The data fixes of one file: a :class:`MotionModel` of the twists, the disparity offset
+    (px), whether repeated frames are held still, and one line per applied fix (``applied``;
+    empty: the file is used as it is)."""
+
+    model: MotionModel = field(default_factory=MotionModel)
+    disparity_offset: float = 0.0
+    hold_repeated: bool = False
+    applied: list = field(default_factory=list)
+
+    @property
+    def any(self) -> bool:
+        return bool(self.applied)
+
+    def apply(self, ds: Dataset) -> Dataset:
+        """``ds`` with these fixes (itself when there are none)."""
+        if not self.any:
+            return ds
+        return correct_course_data(ds, model=self.model, disparity_offset=self.disparity_offset,
+                                   hold_repeated=self.hold_repeated)
+
+    def as_dict(self) -> dict:
+        return {"model": _model_dict(self.model), "disparity_offset": self.disparity_offset,
+                "hold_repeated": self.hold_repeated, "applied": list(self.applied)}
+
+
+def measured_model(d: Diagnosis, **overrides) -> tuple[Corrections, SlamConfig]:
+    """The corrections a diagnosis found significant and the filter of its measured noise.
+
+    Applied, each only when significant: the repeated frames (held still), the sample shift
+    and the time offset, the gyro bias (its mean taken off ω; a bias state with the fit's 1σ
+    as prior std, on when the bias or its drift is significant), the ω rotation, the velocity
+    scale, the residual extrinsic rotation and the disparity offset. The filter:
+    ``σ_px``, and σ_v, σ_ω as the rms of the three measured components. The bias random walk:
+    from the change between the quarters of the drive when it drifts
+    (``q² = mean((Δb² - σ₁² - σ₂²)/Δt)``), else ``σ_b / √D`` (the bias may move by its 1σ over
+    the drive). ``overrides`` go to the SlamConfig (e.g. ``max_age``)."""
+    kw, lines = {}, []
+    q = d.quantities()
+    if d.sample_shift.significant:
+        kw["sample_shift"] = int(d.sample_shift.value[0])
+        lines.append(f"velocity sample k{kw['sample_shift']:+d} drives step k -> k+1")
+    for name, what, unit in (("time_offset", "time offset", "s"),
+                             ("gyro_bias", "gyro bias taken off ω", "rad/s"),
+                             ("omega_rotation", "ω rotated into v's frame by", "rad"),
+                             ("velocity_scale", "velocity scale", ""),
+                             ("extrinsic_rotation", "residual extrinsic rotation", "rad")):
+        if q[name].significant:
+            kw[name] = _parameter(name, q[name].value)
+            lines.append(f"{what} {_vec(q[name].value)} ± {_vec(q[name].sigma, '')} {unit}"
+                         .rstrip())
+    if d.repeated_frames.significant:
+        lines.append(f"{len(d.repeated_steps)} repeated frames held still")
+    c = d.disparity_offset
+    if c.significant:
+        lines.append(f"disparity offset {c.value[0]:+.3f} ± {c.sigma[0]:.3f} px")
+    corr = Corrections(model=MotionModel(**kw), disparity_offset=float(c.value[0])
+                       if c.significant else 0.0,
+                       hold_repeated=d.repeated_frames.significant, applied=lines)
+    cfg = dict(sigma_px=float(d.sigma_px.value[0]), sigma_v=_rms(d.sigma_v.value),
+               sigma_w=_rms(d.sigma_w.value))
+    if d.gyro_bias.significant or d.gyro_bias_drift.significant:
+        cfg.update(gyro_bias=True, bias_prior_std=_rms(d.gyro_bias.sigma),
+                   bias_walk=_bias_walk(d))
+    return corr, SlamConfig(**{**cfg, **overrides})
+
+
+def _parameter(name, value):
+    comps = PARAMETERS[name]
+    if comps is None:
+        return float(value[0])
+    vec = np.zeros(3)
+    vec[list(comps)] = value
+    return tuple(float(x) for x in vec)
+
+
+def _bias_walk(d: Diagnosis) -> float:
+    if not d.gyro_bias_drift.significant:
+        return float(_rms(d.gyro_bias.sigma) / np.sqrt(d.duration))
+    b, s = np.asarray(d.bias_quarters), np.asarray(d.bias_quarters_sigma)
+    dt = d.duration / len(b)
+    q2 = (np.diff(b, axis=0) ** 2 - s[1:] ** 2 - s[:-1] ** 2) / dt
+    return float(np.sqrt(max(np.mean(q2), 0.0))) or _rms(d.gyro_bias.sigma) / np.sqrt(d.duration)
+
+
+def _rms(x) -> float:
+    return float(np.sqrt(np.mean(np.square(x))))
+
+
+def _vec(x, sign="+") -> str:
+    x = [f"{v:{sign}.4g}" for v in x]
+    return x[0] if len(x) == 1 else "(" + ", ".join(x) + ")"
+

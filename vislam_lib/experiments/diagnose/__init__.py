@@ -22,9 +22,13 @@ frame-to-frame reprojection error and the dead-reckoned altitude range (with
 :func:`vislam_lib.core.metrics.altitude_ranges`); the Jacobian a filter with a gyro-bias state
 needs is :func:`vislam_lib.core.predict.gyro_bias_jacobian`.
 
+:func:`diagnose` (module ``report``) runs all of it on one file and gives a
+:class:`Diagnosis`: each quantity with its 1σ and a verdict, significant or not;
+:func:`vislam_lib.experiments.corrections.measured_model` turns it into corrections and a filter.
+
 The modules: ``motion`` (the model and the twists it gives), ``pairs`` (frame pairs and
 reprojection), ``odometry`` (visual odometry), ``fits`` (the model fits and their robust
-solver), ``level`` (the level-drift check).
+solver), ``level`` (the level-drift check), ``report`` (the diagnosis of a file).
 
 The measurement model the parameters describe (every frame is the IMU frame the extrinsic
 defines; "true" is what moves the camera)::
@@ -60,6 +64,7 @@ from .motion import (
 )
 from .odometry import VisualOdometry, span_errors, visual_odometry, with_disparity_offset
 from .pairs import ALL_POINTS, FramePairs, frame_pairs, reprojection_errors
+from .report import Diagnosis, Quantity, diagnose
 
 __all__ = [
     "MotionModel",
@@ -80,4 +85,7 @@ __all__ = [
     "fit_motion_model",
     "fit_reprojection",
     "fit_level_drift",
+    "Diagnosis",
+    "Quantity",
+    "diagnose",
 ]

@@ -35,7 +35,10 @@ class VisualOdometry:
     twist: (T-1, 6) ``log(D)/(t_{k+gap} - t_k)``, the visual twist ``[v; ω]`` in the IMU
     frame (gap = 1 unless the pairs span more steps);
     repeated: (T-1,) bool, repeated frames (:meth:`FramePairs.repeated`), zero visual motion;
-    disparity_offset, disparity_offset_sigma: the fitted c (px) and its 1σ, if estimated."""
+    disparity_offset, disparity_offset_sigma: the fitted c (px) and its 1σ, if estimated;
+    residual_d2: (n_corr,) squared norm of each point's 8 residuals at the solution, in units
+    of sigma_px; residual_dof: (n_corr,) its degrees of freedom, ``5 - 6/n_k`` (8 pixels, 3
+    unknowns of the point, 6 of the pair shared by its n_k points; 0 in an invalid pair)."""
 
     D: np.ndarray
     info: np.ndarray
@@ -47,6 +50,8 @@ class VisualOdometry:
     repeated: np.ndarray
     disparity_offset: float = 0.0
     disparity_offset_sigma: float = np.nan
+    residual_d2: np.ndarray | None = None
+    residual_dof: np.ndarray | None = None
 
 
 def visual_odometry(ds: Dataset, pairs: FramePairs | None = None, D0=None, sigma_px: float = 1.0,
@@ -87,10 +92,13 @@ def visual_odometry(ds: Dataset, pairs: FramePairs | None = None, D0=None, sigma
     ne = _normal_equations(prob, _residuals(prob, D, p, c))
     ok = _well_conditioned(ne.S, ok)
     sigma_c = _offset_sigma(ne, ok, sigma_px, huber) if estimate_disparity_offset else np.nan
+    n_k = pairs.counts[pairs.step]
+    dof = np.where(ok[pairs.step], 5.0 - 6.0 / np.maximum(n_k, 1), 0.0)
     return VisualOdometry(D=D, info=ne.S / sigma_px**2, n=pairs.counts, valid=ok,
                           inlier=ne.d <= huber, twist=_visual_twists(ds, D, pairs.gap),
                           sigma_px=sigma_px, repeated=pairs.repeated(), disparity_offset=c,
-                          disparity_offset_sigma=float(sigma_c))
+                          disparity_offset_sigma=float(sigma_c), residual_d2=ne.d**2,
+                          residual_dof=dof)
 
 
 # ---------------------------------------------------------------- the adjustment's parts
