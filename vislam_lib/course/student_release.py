@@ -152,9 +152,10 @@ def release(out, source=None, *, force: bool = False,
 
 
 def _leak_in(leak: str, files) -> bool:
-    """Whether a :func:`find_leaks` entry (``"<rel> cell n..."`` or ``"<rel>, line n..."``)
+    """Whether a :func:`find_leaks` entry (``"<rel> cell n..."``, ``"<rel>, line n..."``,
+    ``"<rel>: ..."``)
     is in one of the release's ``files`` (not in a file --force kept)."""
-    return any(leak.startswith((f"{rel} cell ", f"{rel}, line ")) for rel in files)
+    return any(leak.startswith((f"{rel} cell ", f"{rel}, line ", f"{rel}: ")) for rel in files)
 
 
 def _manifest(tree: SourceTree, nbs: dict, lessons: list[LessonNotebook],
