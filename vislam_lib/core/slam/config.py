@@ -40,6 +40,18 @@ class SlamConfig:
         one group), its propagation Jacobian is the identity and its observation
         Jacobian does not depend on the estimated rotation, so the unobservable
         directions stay unobservable in the linearized filter.
+    robust: None (Gaussian pixels), "student-t" or "huber": weigh each accepted stereo
+        residual by its own NIS, an update with ``V / w`` (:mod:`.robust`); the gate then
+        keeps its χ²₄ false-alarm rate under that model's NIS law. ``robust_dof``: ν of
+        the Student-t; ``huber_k``: Huber's threshold in Mahalanobis σ.
+    drop_p: drop a landmark whose gate rejections are less likely than this under the
+        gate's false-alarm rate (a binomial tail, at least two rejections), and seed it
+        again at its next sighting (:mod:`.landmark_health`; a first sighting is never
+        gated, so one wrong association would otherwise reject all later correct ones).
+        None: never.
+    second_order: add to each observation's V the second-order term of its landmark's own
+        covariance, ``ΔVₐᵦ = ½ tr(∇²zₐ Σ_m ∇²zᵦ Σ_m)`` (:mod:`.second_order`): the scatter a
+        linearized update leaves out where the projection curves (the depth of far points).
     blas_threads: BLAS threads during the run. The matrices of one step are small
         (N ≈ 400), where a second thread costs more in synchronisation than it gives:
         one thread runs the real 03 about 5x faster on a 2-core machine. None: leave as is."""
@@ -58,6 +70,11 @@ class SlamConfig:
     gyro_bias: bool = False
     bias_prior_std: float = 0.02
     bias_walk: float = 1e-4
+    robust: str | None = None
+    robust_dof: float = 4.0
+    huber_k: float = 3.0
+    drop_p: float | None = None
+    second_order: bool = False
 
     def __post_init__(self):
         """Refuse values no run can use, each with a one-line :class:`InputError` naming the
@@ -70,6 +87,14 @@ class SlamConfig:
         _number(self.prior_std, "prior_std")
         _number(self.bias_prior_std, "bias_prior_std")
         _number(self.bias_walk, "bias_walk")
+        if self.robust not in (None, "student-t", "huber"):
+            raise InputError(f"SlamConfig.robust must be None, 'student-t' or 'huber', got "
+                             f"{_plain(self.robust)!r}")
+        _number(self.robust_dof, "robust_dof", positive=True)
+        _number(self.huber_k, "huber_k", positive=True)
+        if self.drop_p is not None and not (_is_number(self.drop_p) and 0 < self.drop_p < 1):
+            raise InputError(f"SlamConfig.drop_p must be a probability in (0, 1), or None, "
+                             f"got {_plain(self.drop_p)!r}")
         if self.gate is not None:
             _number(self.gate, "gate", positive=True, what="a χ² threshold > 0, or None")
         _whole(self.max_age, "max_age", 0,
@@ -122,6 +147,8 @@ class SlamResult:
     update_rows: (T,) rows m of that update's H: 3k for k accepted stereo observations
         (4k when V does not allow the exact 4 -> 3 compression);
     gyro_bias, gyro_bias_std: (T, 3) the estimated gyro bias and its std (with gyro_bias);
+    obs_status: (n,) int8, what the run did with each observation row of the dataset
+        (codes ``landmark_health.STATUS``: unused, update, gated, seed, seed dropped);
     stats: counts and timing."""
 
     poses: np.ndarray
@@ -137,6 +164,7 @@ class SlamResult:
     update_rows: np.ndarray | None = None
     gyro_bias: np.ndarray | None = None
     gyro_bias_std: np.ndarray | None = None
+    obs_status: np.ndarray | None = None
 
 
 def default_noise(ds) -> tuple[float, float]:

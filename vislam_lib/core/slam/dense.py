@@ -12,6 +12,7 @@ from ..camera import landmark_from_stereo, observe
 from ..lie import adjoint, exp_se3
 from ..predict import check_motion
 from .config import SlamConfig, SlamResult, step_noises
+from .robust import gate_threshold, weight_function
 
 __all__ = ["run_slam_dense", "dense_joint_predict", "dense_joint_update", "dense_add_landmarks"]
 
@@ -26,9 +27,10 @@ def dense_joint_predict(mu, Sigma, u, tau: float, W):
     return mu @ exp_se3(tau * u), F @ Sigma @ F.T + Wf
 
 
-def dense_joint_update(mu, x, Sigma, ids, z, K_s, cam_T_imu, V, gate):
+def dense_joint_update(mu, x, Sigma, ids, z, K_s, cam_T_imu, V, gate, weigh=None):
     """Gate and update with observations z (k, 4) of the initialized landmarks ids (k,):
-    x (3M,) the stacked landmarks. Returns (μ, x, Σ, NIS of the accepted)."""
+    x (3M,) the stacked landmarks; ``weigh`` (NIS -> w, ``core.slam.robust``) makes the
+    noise of accepted observation i ``V / wᵢ``. Returns (μ, x, Σ, NIS of the accepted)."""
     N = Sigma.shape[0]
     obs = observe(K_s, cam_T_imu, mu, x.reshape(-1, 3)[ids])
     r = z - obs.z
@@ -44,7 +46,8 @@ def dense_joint_update(mu, x, Sigma, ids, z, K_s, cam_T_imu, V, gate):
     if not ok.any():
         return mu, x, Sigma, nis[ok]
     H = H_all[ok].reshape(-1, N)
-    Rn = np.kron(np.eye(int(ok.sum())), V)
+    w = np.ones(int(ok.sum())) if weigh is None else weigh(nis[ok])
+    Rn = np.kron(np.diag(1.0 / w), V)
     S = H @ Sigma @ H.T + Rn
     K = np.linalg.solve(S, H @ Sigma).T
     d = K @ r[ok].reshape(-1)
@@ -80,6 +83,7 @@ def run_slam_dense(ds, config: SlamConfig | None = None, T0=None) -> SlamResult:
     V = config.sigma_px**2 * np.eye(4)
     M, T = ds.n_landmarks, ds.n_steps
     N = 6 + 3 * M
+    gate, weigh = gate_threshold(config), weight_function(config)
     if T0 is None:
         T0 = ds.gt_poses[0] if ds.gt_poses is not None else np.eye(4)
     mu = np.array(T0, dtype=float)
@@ -97,7 +101,7 @@ def run_slam_dense(ds, config: SlamConfig | None = None, T0=None) -> SlamResult:
         known = init[ids]
         if known.any():
             mu, x, Sigma, nis = dense_joint_update(mu, x, Sigma, ids[known], z[known], ds.K_s,
-                                             ds.cam_T_imu, V, config.gate)
+                                                   ds.cam_T_imu, V, gate, weigh)
             if len(nis):
                 nis_all.append(nis)
         if (~known).any():
