@@ -2,14 +2,14 @@
 
 vislam_lib is split into rooms; a room may import only the rooms below it:
 
-    core  <-  data  <-  experiments  <-  lessons  <-  cli (anything)
+    core  <-  data  <-  optimum  <-  experiments  <-  lessons  <-  cli (anything)
     course (on its own: imports no other room)
 
 The package's own ``__init__.py`` and ``__main__.py`` are the top, which may import
 anything and which anyone may import. Third-party rules: core imports nothing outside
 the standard library, numpy, scipy and threadpoolctl; matplotlib, ipywidgets and IPython
-are imported only in lessons (cli reaches them only through lessons). Every import
-counts, also those inside functions or ``if TYPE_CHECKING:`` blocks.
+are imported only in lessons (cli reaches them only through lessons); gtsam only in
+optimum. Every import counts, also those inside functions or ``if TYPE_CHECKING:`` blocks.
 """
 
 from __future__ import annotations
@@ -28,14 +28,16 @@ TOP = "top"
 ALLOWED_ROOMS = {  # room -> the other rooms it may import
     "core": set(),
     "data": {"core"},
-    "experiments": {"core", "data"},
-    "lessons": {"core", "data", "experiments"},
+    "optimum": {"core", "data"},
+    "experiments": {"core", "data", "optimum"},
+    "lessons": {"core", "data", "optimum", "experiments"},
     "course": set(),
-    "cli": {"core", "data", "experiments", "lessons", "course"},
+    "cli": {"core", "data", "optimum", "experiments", "lessons", "course"},
 }
 ROOMS = set(ALLOWED_ROOMS)
 CORE_THIRD_PARTY = {"numpy", "scipy", "threadpoolctl"}
 LESSONS_ONLY = {"matplotlib", "ipywidgets", "IPython"}
+OPTIMUM_ONLY = {"gtsam", "gtsam_unstable"}
 
 
 @dataclass(frozen=True)
@@ -144,6 +146,8 @@ def third_party_violations(imports: list[Import]) -> list[tuple[Import, str]]:
         if top in LESSONS_ONLY and imp.room != "lessons":
             broken.append((imp, f"{top} may be imported only in lessons "
                                 "(cli reaches it through lessons)"))
+        if top in OPTIMUM_ONLY and imp.room != "optimum":
+            broken.append((imp, f"{top} may be imported only in optimum"))
     return broken
 
 
@@ -218,5 +222,10 @@ def test_the_rules_catch_each_kind_of_violation():
     assert not broken("vislam_lib/lessons/widgets.py",
                       "import ipywidgets\nimport matplotlib\nfrom ..experiments import diagnose")
     assert not broken("vislam_lib/cli/main.py", "from ..lessons import figures\nimport tqdm")
+    assert broken("vislam_lib/experiments/x.py", "import gtsam")[0].endswith(
+        "gtsam may be imported only in optimum")
+    assert broken("vislam_lib/optimum/batch.py", "from ..experiments import montecarlo")
+    assert not broken("vislam_lib/optimum/batch.py", "import gtsam\nfrom ..core.slam import run")
+    assert not broken("vislam_lib/cli/run_job.py", "from ..optimum import batch_optimum")
     assert not broken("vislam_lib/core/slam/run.py",
                       "from threadpoolctl import threadpool_limits\nfrom scipy.linalg import eigh")
