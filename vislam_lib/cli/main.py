@@ -90,14 +90,18 @@ _BUILDERS = []
 def _add_run(sub) -> None:
     p = sub.add_parser(
         "run", help="run SLAM (or mapping, or dead reckoning) on a data file: the main job",
-        description="Run the joint EKF (default), landmark mapping or dead reckoning on a course "
-        ".npz file, or on the short lesson dataset when no file is given. Writes "
+        description="Run the joint EKF (default), landmark mapping, dead reckoning, a fixed-lag "
+        "smoother or the batch optimum on a course .npz file, or on the short lesson dataset "
+        "when no file is given. Writes "
         "summary.json, trajectory.tum, trajectory.kitti, map.npz, a PNG figure and, with ground "
         "truth, ground_truth.tum and ground_truth.kitti into --out, and the manifest "
         "vislam-run.json last; prints a table of the figures of merit and the files written.")
     p.add_argument("data", nargs="?", default=None,
                    help="a course .npz file (default: the short lesson dataset, made on first use)")
-    p.add_argument("--mode", choices=["slam", "mapping", "dead-reckoning"], default="slam")
+    p.add_argument("--mode", choices=["slam", "mapping", "dead-reckoning", "batch", "smoother"],
+                   default="slam", help="slam: the joint EKF; batch: the batch optimum (every "
+                   "pose and landmark at once, Levenberg-Marquardt); smoother: a fixed-lag "
+                   "smoother (--lag)")
     p.add_argument("--out", default="out", help="output folder (default: out)")
     p.add_argument("--poses", choices=["dead-reckoning", "ground-truth"], default="dead-reckoning",
                    help="poses for --mode mapping (ground-truth needs a file with ground truth)")
@@ -113,6 +117,8 @@ def _add_run(sub) -> None:
                    help="steps without a sighting before a landmark is marginalized (default 5)")
     p.add_argument("--keep-all", action="store_true", help="never marginalize (teaching form)")
     p.add_argument("--invariant", action="store_true", help="the right-invariant EKF")
+    p.add_argument("--lag", type=_positive, default=None,
+                   help="--mode smoother: the window in seconds (default 1)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.set_defaults(func=_cmd_run)
 
@@ -149,14 +155,14 @@ def _cmd_run(args) -> int:
             print(note, file=sys.stderr)
 
     progress = None
-    if not args.no_progress and args.mode == "slam":
+    if not args.no_progress and args.mode in ("slam", "smoother"):
         from functools import partial
 
         from tqdm import tqdm
 
         progress = partial(tqdm, desc=f"{args.mode} {ds.name}", unit="step", mininterval=0.5)
     summary = run(ds, args.mode, args.out, config=config, poses=args.poses, progress=progress,
-                  command=["vislam", *args.argv], source=source, on_ready=ready)
+                  command=["vislam", *args.argv], source=source, on_ready=ready, lag=args.lag)
     for line in report(summary):
         print(line)
     print(f"wrote into {args.out}:")

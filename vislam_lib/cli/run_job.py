@@ -1,14 +1,15 @@
-"""The main job: run dead reckoning, mapping or SLAM on a dataset and write its results.
+"""The main job: run dead reckoning, mapping, SLAM, the fixed-lag smoother or the batch
+optimum on a dataset and write its results.
 
-``run(ds, mode, out)`` writes into ``out``:
-``trajectory.tum``, ``trajectory.kitti`` (evo reads both), with ground truth also
-``ground_truth.tum`` and ``ground_truth.kitti`` (so that ``vislam evaluate`` can compare the
-two), ``summary.json``, a PNG figure (``trajectory.png``, ``map.png`` or ``slam.png``) and,
-when a map is made, ``map.npz``; and, last, the manifest ``vislam-run.json`` that names them
-(:mod:`.outputs`); :func:`report` turns the summary into the table ``vislam run`` prints.
-The folder is checked before the computation; the files are written whole or not at all, and an
-interrupt leaves the previous run's set as it was. A file where nothing can be triangulated
-is refused (:class:`DataError`) before anything runs; a filter that breaks down raises
+``run(ds, mode, out)`` writes into ``out``: ``trajectory.tum``, ``trajectory.kitti`` (evo reads
+both), with ground truth also ``ground_truth.tum`` and ``ground_truth.kitti`` (so that ``vislam
+evaluate`` can compare the two), ``summary.json``, a PNG figure (``trajectory.png``,
+``map.png``, ``slam.png``, ``smoother.png`` or ``batch.png``) and, when a map is made,
+``map.npz``; and, last, the manifest ``vislam-run.json`` that names them (:mod:`.outputs`);
+:func:`report` turns the summary into the table ``vislam run`` prints. The folder is checked
+before the computation; the files are written whole or not at all, and an interrupt leaves the
+previous run's set as it was. A file where nothing can be triangulated is refused
+(:class:`DataError`) before anything runs; a filter that breaks down raises
 :class:`FilterHealthError` naming the step, with a hint.
 """
 
@@ -32,8 +33,11 @@ from .outputs import RunOutputs, nulls_for_undefined, strict_json
 __all__ = ["MODES", "FIGURES", "GROUND_TRUTH_FILES", "REASONS", "RPE_GAP", "run",
            "check_observations", "report"]
 
-MODES = ("slam", "mapping", "dead-reckoning")
-FIGURES = {"dead-reckoning": "trajectory.png", "mapping": "map.png", "slam": "slam.png"}
+MODES = ("slam", "mapping", "dead-reckoning", "batch", "smoother")
+FIGURES = {"dead-reckoning": "trajectory.png", "mapping": "map.png", "slam": "slam.png",
+           "batch": "batch.png", "smoother": "smoother.png"}
+DEFAULT_LAG = 1.0
+"""The smoother's window (s) when ``--lag`` is not given."""
 GROUND_TRUTH_FILES = ("ground_truth.tum", "ground_truth.kitti")
 RPE_GAP = 10
 """The gap (frames) of ``summary.json``'s RPE, named in its key ``rpe_10frames_m``."""
@@ -98,14 +102,21 @@ def _health_hint(ds, config: SlamConfig, sv: float, sw: float) -> str:
 
 def run(ds, mode: str = "slam", out="out", config: SlamConfig | None = None,
         poses: str = "dead-reckoning", progress=None, figure: bool = True, *,
-        command=None, source=None, on_ready=None) -> dict:
+        command=None, source=None, on_ready=None, lag: float | None = None) -> dict:
     """Run ``mode`` on the Dataset ``ds`` and write the results into ``out``. Returns the
     summary (also written as ``summary.json``; an undefined figure is None there, with a
     ``<name>_reason``). ``command`` (the argv) goes into the manifest, ``source`` (the data
     file) into error messages; ``on_ready()`` is called once the input and ``out`` have
-    passed their checks, before the computation."""
+    passed their checks, before the computation. ``lag``: the smoother's window in seconds
+    (``--mode smoother`` only; default :data:`DEFAULT_LAG`)."""
     if mode not in MODES:
         raise ValueError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
+    if lag is not None and mode != "smoother":
+        raise ValueError(f"--lag applies to --mode smoother only, not --mode {mode}")
+    if mode == "smoother":
+        from ..optimum import check_lag
+
+        lag = check_lag(DEFAULT_LAG if lag is None else lag)
     if poses not in ("dead-reckoning", "ground-truth"):
         raise ValueError(f"poses must be 'dead-reckoning' or 'ground-truth', got {poses!r}")
     if poses == "ground-truth" and not ds.has_ground_truth:
@@ -123,7 +134,7 @@ def run(ds, mode: str = "slam", out="out", config: SlamConfig | None = None,
     try:
         if on_ready is not None:
             on_ready()
-        summary = _compute_and_stage(ds, mode, config, poses, progress, figure, outputs)
+        summary = _compute_and_stage(ds, mode, config, poses, progress, figure, outputs, lag)
         outputs.commit()
     except BaseException:
         outputs.abort()
@@ -131,7 +142,8 @@ def run(ds, mode: str = "slam", out="out", config: SlamConfig | None = None,
     return summary
 
 
-def _compute_and_stage(ds, mode, config, poses, progress, figure, outputs: RunOutputs) -> dict:
+def _compute_and_stage(ds, mode, config, poses, progress, figure, outputs: RunOutputs,
+                       lag=None) -> dict:
     gt = ds.gt_poses
     T0 = gt[0] if gt is not None else np.eye(4)
     sv, sw = default_noise(ds)
@@ -156,6 +168,11 @@ def _compute_and_stage(ds, mode, config, poses, progress, figure, outputs: RunOu
                            gate_accept_share=res.used / (res.used + res.rejected_gate)
                            if res.used + res.rejected_gate else float("nan"),
                            mean_nis=float(res.nis.mean()) if len(res.nis) else float("nan"))
+        elif mode in ("batch", "smoother"):
+            res = _optimum(ds, mode, config, T0, lag, progress)
+            est, est_covs = res.poses, res.pose_covs
+            landmarks, covs = res.landmarks, res.landmark_covs
+            summary.update(_optimum_figures(res, mode))
         else:
             res = run_slam(ds, config, progress=progress, T0=T0)
             est, est_covs = res.poses, res.pose_covs
@@ -187,13 +204,38 @@ def _compute_and_stage(ds, mode, config, poses, progress, figure, outputs: RunOu
         from ..lessons.figures import save_run_figure
 
         label = {"dead-reckoning": "dead reckoning", "slam": "SLAM",
-                 "mapping": f"mapping ({poses} poses)"}[mode]
+                 "mapping": f"mapping ({poses} poses)", "batch": "batch optimum",
+                 "smoother": f"fixed-lag smoother ({lag:g} s)" if lag else ""}[mode]
         outputs.stage(FIGURES[mode], lambda p: save_run_figure(
             p, ds, est, dead_reckoning=dr, landmarks=landmarks, covs=est_covs,
             title=f"{ds.name}: {label}", label=label, figures=summary))
     text = strict_json(summary, indent=2) + "\n"
     outputs.stage("summary.json", lambda p: Path(p).write_text(text))
     return summary
+
+
+def _optimum(ds, mode, config, T0, lag, progress):
+    """The batch optimum, or the smoother's filtering estimate (:mod:`vislam_lib.optimum`)."""
+    from ..optimum import batch_optimum, fixed_lag_smoother
+
+    if mode == "batch":
+        return batch_optimum(ds, config, T0=T0)
+    return fixed_lag_smoother(ds, config, lag=lag, T0=T0, progress=progress)
+
+
+def _optimum_figures(res, mode) -> dict:
+    """What ``summary.json`` says of a batch or smoother run (it has no gate, no NIS)."""
+    s = res.stats
+    out = dict(landmarks=int(res.initialized.sum()), max_state_size=int(s["max_state"]),
+               observations=s["observations"], observations_used=s["accepted"],
+               median_reprojection_px=float(np.median(res.reprojection))
+               if len(res.reprojection) else float("nan"))
+    if mode == "batch":
+        out.update(iterations=s["iterations"], cost_ratio=s["cost_ratio"],
+                   marginals_s=s["covariance_s"])
+    else:
+        out.update(lag_s=s["lag_s"])
+    return out
 
 
 def _trajectory_figures(ds, mode, est, est_covs, dr, dr_covs) -> dict:
@@ -229,7 +271,8 @@ def _mean_nees(est, covs, gt) -> float:
 
 
 # ---------------------------------------------------------------- the table vislam run prints
-_ROW_LABELS = {"slam": "SLAM", "mapping": "mapping", "dead-reckoning": "dead reckoning"}
+_ROW_LABELS = {"slam": "SLAM", "mapping": "mapping", "dead-reckoning": "dead reckoning",
+               "batch": "batch optimum", "smoother": "smoother"}
 _COLUMNS = ("ATE (m)", "drift (m)", "altitude range (m)", "accepted", "NEES (6 expected)")
 
 
