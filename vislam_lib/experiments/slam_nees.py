@@ -116,9 +116,10 @@ def _dead_reckoning(ds: Dataset, T0, prior_std: float):
                           Sigma0=prior_std**2 * np.eye(6))
 
 
-def _slam(ds: Dataset, T0, invariant: bool, prior_std: float, sigma_px: float) -> dict:
-    res = run_slam(ds, SlamConfig(sigma_px=sigma_px, prior_std=prior_std, invariant=invariant),
-                   T0=T0)
+def _slam(ds: Dataset, T0, invariant: bool, prior_std: float, sigma_px: float,
+          second_order: bool = False) -> dict:
+    res = run_slam(ds, SlamConfig(sigma_px=sigma_px, prior_std=prior_std, invariant=invariant,
+                                  second_order=second_order), T0=T0)
     out = pose_consistency(res.poses, res.pose_covs, ds.gt_poses)
     s = res.stats
     tested = s["accepted"] + s["rejected_gate"]
@@ -143,13 +144,13 @@ def dr_nees_run(seed: int, n_steps: int = 150, prior_std: float = DEFAULT_PRIOR_
 
 def slam_nees_run(seed: int, n_steps: int = 150, invariant: bool = False,
                   prior_std: float = DEFAULT_PRIOR_STD, sigma_px: float = 1.0,
-                  every: int | None = None) -> dict:
-    """The joint SLAM EKF (``SlamConfig(sigma_px, prior_std, invariant)``, other fields at
-    their defaults) on the drive of ``seed``, from the sampled initial pose: the
-    :func:`pose_consistency` dict plus the NIS figures (see the module notes)."""
+                  every: int | None = None, second_order: bool = False) -> dict:
+    """The joint SLAM EKF (``SlamConfig(sigma_px, prior_std, invariant, second_order)``,
+    other fields at their defaults) on the drive of ``seed``, from the sampled initial
+    pose: the :func:`pose_consistency` dict plus the NIS figures (see the module notes)."""
     ds = simulate_drive(seed, n_steps, sigma_px, every)
     T0 = sample_initial_pose(ds.gt_poses[0], prior_std, seed)
-    return _slam(ds, T0, invariant, prior_std, sigma_px)
+    return _slam(ds, T0, invariant, prior_std, sigma_px, second_order)
 
 
 def compare_nees_run(seed: int, n_steps: int = 150, prior_std: float = DEFAULT_PRIOR_STD,

@@ -38,18 +38,27 @@ def H_times(Hp, Hm, X) -> np.ndarray:
 
 
 def compress_stereo(Hp, Hm, r, V):
-    """Exact 4 -> 3 row reduction of stereo observations when V is diagonal with equal
-    vL and vR noise: K_s predicts vL = vR with identical Jacobian rows, so the two rows are
-    one measurement of their mean with variance V_vv / 2 (a sufficient statistic).
-    Returns (Hp (k, 3, 6), Hm (k, 3, 3), r (k, 3), noise diagonal (3,)), or the
-    inputs and None when V does not allow it."""
-    if np.count_nonzero(V - np.diag(np.diag(V))) or V[1, 1] != V[3, 3]:
-        return Hp, Hm, r, None
+    """Exact 4 -> 3 row reduction of stereo observations when vL and vR have the same noise
+    (V (4, 4) diagonal with V_vL = V_vR, or one V (k, 4, 4) per observation whose vL and vR
+    rows agree): K_s predicts vL = vR with identical Jacobian rows, so the two rows are
+    one measurement of their mean ``P z``, ``P = [e_uL; e_uR; (e_vL + e_vR)/2]``, with
+    noise ``P V Pᵀ``, and their difference carries no information (a sufficient statistic).
+    Returns (Hp (k, 3, 6), Hm (k, 3, 3), r (k, 3), noise): the noise diagonal (3,) for one
+    V, the blocks (k, 3, 3) for per-observation V; or the inputs and None when V does not
+    allow it."""
     keep = [0, 2]
 
     def f(X):
         return np.concatenate([X[:, keep], 0.5 * (X[:, 1:2] + X[:, 3:4])], axis=1)
 
+    V = np.asarray(V)
+    if V.ndim == 3:
+        same = np.allclose(V[:, 1, [0, 1, 2]], V[:, 3, [0, 3, 2]], rtol=1e-12, atol=0)
+        if not same:
+            return Hp, Hm, r, None
+        return f(Hp), f(Hm), f(r), f(np.swapaxes(f(V), 1, 2))
+    if np.count_nonzero(V - np.diag(np.diag(V))) or V[1, 1] != V[3, 3]:
+        return Hp, Hm, r, None
     return f(Hp), f(Hm), f(r), np.array([V[0, 0], V[2, 2], 0.5 * V[1, 1]])
 
 
@@ -84,7 +93,8 @@ def observation_nis(st: JointState, rows, Hp, Hm, r, V, t: int = 0) -> np.ndarra
 
 def joint_update(st: JointState, model, rows, Hp, Hm, r, V, t: int = 0) -> int:
     """One EKF update of the whole state with k observations (landmark rows (k, 3),
-    Jacobians Hp (k, 4, 6), Hm (k, 4, 3), residuals r (k, 4), pixel noise V (4, 4)).
+    Jacobians Hp (k, 4, 6), Hm (k, 4, 3), residuals r (k, 4), pixel noise V (4, 4), or
+    (k, 4, 4) one per observation).
     Moves Σ and, through ``model.retract``, the means. Returns the rows m of H."""
     k = len(rows)
     touched = np.concatenate([np.arange(6), rows.ravel()])
@@ -92,10 +102,14 @@ def joint_update(st: JointState, model, rows, Hp, Hm, r, V, t: int = 0) -> int:
     m = Hp.shape[0] * Hp.shape[1]
     HS = H_times(Hp, Hm, st.Sigma[touched])  # (m, N) = H Σ
     S = H_times(Hp, Hm, HS[:, touched].T)  # H Σ Hᵀ
-    if Vd is not None:
+    d = m // k
+    diag_blocks = (np.arange(k), slice(None), np.arange(k), slice(None))
+    if Vd is None:
+        S.reshape(k, d, k, d)[diag_blocks] += V  # (4, 4), or (k, 4, 4) per observation
+    elif Vd.ndim == 1:
         S.flat[::m + 1] += np.tile(Vd, k)
     else:
-        S.reshape(k, 4, k, 4)[np.arange(k), :, np.arange(k), :] += V
+        S.reshape(k, d, k, d)[diag_blocks] += Vd
     L = _cholesky(S, t, f"{k} observations")
     Bt = dtrsm(1.0, L, HS.T, side=1, lower=1, trans_a=1, overwrite_b=1)  # (N, m), F-order
     y = solve_triangular(L, r.reshape(m), lower=True, check_finite=False)

@@ -1,0 +1,92 @@
+"""The filters against the batch optimum on simulated drives (issue figures of lesson 07).
+
+    python benchmarks/filter_vs_batch.py [--seeds 10] [--steps 1000] [--mc 25] [--mc-steps 500]
+
+Part 1, accuracy: on ``--seeds`` default drives (``vislam simulate --seed N``: σ_px 1,
+σ_v 0.3 m/s, σ_ω 0.05 rad/s), every estimator with the true noise levels: the standard EKF,
+the invariant EKF, the invariant EKF with the second-order observation noise
+(``vislam run``'s default), and the batch optimum (GTSAM Levenberg–Marquardt); ATE (m,
+SE(3)-aligned) per seed, its ratio to the batch (mean and worst) and the run times.
+Part 2, consistency: ``--mc`` Monte Carlo runs of ``--mc-steps`` steps per filter, from an
+initial pose drawn from the filter's prior: the ANEES of the 6-dof pose error against the
+95 % band of χ²₆ averaged over the runs.
+"""
+
+from __future__ import annotations
+
+import argparse
+import functools
+import time
+
+import numpy as np
+
+from vislam_lib.core.metrics import ate, nees_band
+from vislam_lib.core.slam import SlamConfig, run_slam
+from vislam_lib.data.sim import simulate
+from vislam_lib.experiments.montecarlo import run_monte_carlo
+from vislam_lib.experiments.slam_nees import slam_nees_run
+
+FILTERS = {
+    "standard EKF": dict(),
+    "invariant EKF": dict(invariant=True),
+    "invariant + 2nd order": dict(invariant=True, second_order=True),
+}
+
+
+def accuracy(seeds, steps):
+    from vislam_lib.optimum import batch_optimum
+
+    rows = {name: [] for name in [*FILTERS, "batch optimum"]}
+    times = {name: [] for name in rows}
+    for seed in seeds:
+        ds = simulate(n_steps=steps, seed=seed)
+        for name, kw in FILTERS.items():
+            t = time.perf_counter()
+            r = run_slam(ds, SlamConfig(sigma_px=1.0, **kw))
+            times[name].append(time.perf_counter() - t)
+            rows[name].append(ate(r.poses, ds.gt_poses).rmse)
+        t = time.perf_counter()
+        r = batch_optimum(ds, SlamConfig(sigma_px=1.0))
+        times["batch optimum"].append(time.perf_counter() - t)
+        rows["batch optimum"].append(ate(r.poses, ds.gt_poses).rmse)
+        print(f"seed {seed}: " + ", ".join(f"{n} {v[-1]:.3f} m" for n, v in rows.items()),
+              flush=True)
+    b = np.array(rows["batch optimum"])
+    print(f"\nATE over {len(seeds)} seeds x {steps} steps (m); ratio = ATE / batch ATE")
+    print(f"{'estimator':24s} {'mean ATE':>9s} {'mean ratio':>11s} {'worst ratio':>12s} "
+          f"{'time/run':>9s}")
+    for name, v in rows.items():
+        ratio = np.array(v) / b
+        print(f"{name:24s} {np.mean(v):9.3f} {ratio.mean():11.2f} {ratio.max():12.2f} "
+              f"{np.mean(times[name]):8.1f}s")
+
+
+def consistency(runs, steps):
+    lo, hi = nees_band(6, runs)
+    print(f"\nMonte Carlo: {runs} runs x {steps} steps; 95 % band of the 6-dof ANEES: "
+          f"[{lo:.2f}, {hi:.2f}]")
+    for name, kw in FILTERS.items():
+        fn = functools.partial(slam_nees_run, n_steps=steps, **kw)
+        t = time.perf_counter()
+        out = run_monte_carlo(fn, list(range(100, 100 + runs)))
+        anees = out["nees"].mean(axis=0)  # (T-1,) over runs
+        print(f"{name:24s} mean ANEES {anees.mean():9.2f}, steps inside the band "
+              f"{np.mean((anees >= lo) & (anees <= hi)):6.1%}, ATE {out['ate'].mean():.3f} m "
+              f"({time.perf_counter() - t:.0f} s)", flush=True)
+
+
+def main():
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--seeds", type=int, default=10)
+    p.add_argument("--steps", type=int, default=1000)
+    p.add_argument("--mc", type=int, default=25)
+    p.add_argument("--mc-steps", type=int, default=500)
+    p.add_argument("--skip-accuracy", action="store_true")
+    a = p.parse_args()
+    if not a.skip_accuracy:
+        accuracy(range(a.seeds), a.steps)
+    consistency(a.mc, a.mc_steps)
+
+
+if __name__ == "__main__":
+    main()
