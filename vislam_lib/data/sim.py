@@ -86,16 +86,29 @@ class Faults:
         of v, ``ω_meas = exp(r^) ω_true``.
     velocity_scale: ``v_meas = s v_true``.
     time_offset: s; the velocities are sampled at ``t + time_offset`` (linear interpolation
-        of the true twists between steps, held constant beyond the ends)."""
+        of the true twists between steps, held constant beyond the ends).
+    disparity_offset: px added to every right-image u, ``uR_meas = uR + c`` (a stereo
+        calibration fault: every measured disparity is c too small).
+    repeated_frames: steps t (>= 1) whose camera frame repeats the one of t-1: every landmark
+        seen at t-1 keeps exactly its pixels of t-1, the others are seen where they were at
+        t-1 (with the pixel noise of their row)."""
 
     gyro_bias: tuple = (0.0, 0.0, 0.0)
     omega_rotation: tuple = (0.0, 0.0, 0.0)
     velocity_scale: float = 1.0
     time_offset: float = 0.0
+    disparity_offset: float = 0.0
+    repeated_frames: tuple = ()
 
     def as_dict(self) -> dict:
-        return {k: (list(map(float, v)) if isinstance(v, tuple | list | np.ndarray) else float(v))
-                for k, v in dataclasses.asdict(self).items()}
+        """JSON-ready; the two newer fields only when set (older files' meta stay the same)."""
+        d = {k: (list(map(float, v)) if isinstance(v, tuple | list | np.ndarray) else float(v))
+             for k, v in dataclasses.asdict(self).items()}
+        d["repeated_frames"] = [int(t) for t in self.repeated_frames]
+        for k in ("disparity_offset", "repeated_frames"):
+            if not d[k]:
+                del d[k]
+        return d
 
     @property
     def any(self) -> bool:
@@ -240,7 +253,7 @@ def simulate(scenario: str = "urban", n_steps: int | None = 1000, seed: int = 0,
              dropout: float = 0.08, min_track: int = 5, new_tracks: float = 6.5,
              flip_extrinsic: bool = False, faults: Faults | None = None,
              trajectory=None, time_stamps=None, dt: float = 0.1,
-             name: str | None = None) -> Dataset:
+             name: str | None = None, K=None, baseline: float | None = None) -> Dataset:
     """Simulate a stereo-inertial drive with ground truth.
 
     scenario: a built-in drive ("urban", "straight"), unless ``trajectory`` (T, 4, 4)
@@ -256,7 +269,8 @@ def simulate(scenario: str = "urban", n_steps: int | None = 1000, seed: int = 0,
     flip_extrinsic: store ``diag(1,-1,-1,1) @ imu_T_cam`` as the real 03 file does (the
         returned dataset then carries the stored, flipped matrix, as a raw load would; the
         true one is in ``meta["true_imu_T_cam"]``).
-    faults: :class:`Faults` applied to the measured velocities.
+    faults: :class:`Faults` applied to the measured velocities (and the pixels).
+    K (3, 3), baseline (m): the stereo camera (default :data:`K_KITTI360`, :data:`BASELINE`).
 
     Deterministic for a seed: independent random streams drive the trajectory, the
     structure, the tracks, the pixel noise, the outliers and the velocity noise, so changing
@@ -268,7 +282,9 @@ def simulate(scenario: str = "urban", n_steps: int | None = 1000, seed: int = 0,
                                           rng.traj)
     T = len(stamps)
     E_true = imu_T_cam_kitti360()
-    K_s = stereo_matrix(K_KITTI360, BASELINE)
+    K = K_KITTI360.copy() if K is None else np.asarray(K, float).copy()
+    b = BASELINE if baseline is None else float(baseline)
+    K_s = stereo_matrix(K, b)
     cam_T_world = inv_se3(E_true) @ inv_se3(gt)  # (T, 4, 4)
     landmarks, start, L = _feature_tracks(gt, cam_T_world, K_s, rng, new_tracks, dropout,
                                           min_track)
@@ -276,6 +292,10 @@ def simulate(scenario: str = "urban", n_steps: int | None = 1000, seed: int = 0,
     z_true, _ = project(cam_T_world, obs_step, landmarks[obs_landmark], K_s)
     z = z_true + sigma_px * rng.pix.standard_normal(z_true.shape)
     z, outlier = _wrong_associations(z, z_true, obs_step, T, outlier_rate, sigma_px, rng.out)
+    z[:, 2] += faults.disparity_offset
+    if faults.repeated_frames:
+        z = _repeat_frames(z, z_true, obs_step, obs_landmark, cam_T_world,
+                           landmarks, K_s, faults.repeated_frames, T)
     z = z.astype(np.float32).astype(np.float64)  # what the file stores
     v, w = _measured_velocities(u, stamps, faults, sigma_v, sigma_w, rng.vel)
     meta = _meta(source=source, seed=seed, stamps=stamps, sigma_px=sigma_px, sigma_v=sigma_v,
@@ -286,7 +306,7 @@ def simulate(scenario: str = "urban", n_steps: int | None = 1000, seed: int = 0,
     return Dataset(time_stamps=stamps, obs_step=obs_step.astype(np.int64),
                    obs_landmark=obs_landmark.astype(np.int64), obs_z=z,
                    n_landmarks=len(landmarks), linear_velocity=v, angular_velocity=w,
-                   K=K_KITTI360.copy(), b=BASELINE, imu_T_cam=stored_E, gt_poses=gt,
+                   K=K, b=b, imu_T_cam=stored_E, gt_poses=gt,
                    gt_landmarks=landmarks, meta=meta, name=name or f"sim-{source}-{seed}",
                    gt_outlier=outlier)
 
@@ -366,6 +386,31 @@ def _wrong_associations(z, z_true, obs_step, T, outlier_rate, sigma_px, rng):
         other = s0 + (rows - s0 + shift) % cnt[rows]
         z[rows] = z_true[other] + sigma_px * rng.standard_normal((len(rows), 4))
     return z, outlier
+
+
+def _repeat_frames(z, z_true, obs_step, obs_landmark, cam_T_world, landmarks, K_s, steps, T):
+    """The pixels with the frames of ``steps`` repeated (:class:`Faults`): at a repeated step t
+    a landmark seen at t-1 keeps its pixels of t-1; one first seen at t is where it was at t-1
+    (its true pixels there plus the noise of its row)."""
+    steps = sorted(int(t) for t in steps)
+    if steps[0] < 1 or steps[-1] >= T:
+        raise ValueError(f"simulate: Faults.repeated_frames must be steps in [1, {T - 1}], "
+                         f"got {steps}")
+    z = z.copy()
+    M = int(obs_landmark.max()) + 1 if len(obs_landmark) else 1
+    key = obs_step.astype(np.int64) * M + obs_landmark  # sorted
+    for t in steps:
+        rows = np.flatnonzero(obs_step == t)
+        prev = key[rows] - M
+        j = np.minimum(np.searchsorted(key, prev), len(key) - 1)
+        seen = key[j] == prev
+        z[rows[seen]] = z[j[seen]]
+        new = rows[~seen]
+        if len(new):
+            zp, _ = project(cam_T_world, np.full(len(new), t - 1), landmarks[obs_landmark[new]],
+                            K_s)
+            z[new] = zp + (z[new] - z_true[new])
+    return z
 
 
 def _measured_velocities(u, stamps, faults: Faults, sigma_v, sigma_w, rng):

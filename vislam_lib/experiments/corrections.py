@@ -4,7 +4,7 @@
 misses (``benchmarks/real_data_diagnosis.py`` prints the evidence for the real 03,
 CONTRIBUTING.md §7 sums it up). :func:`measured_model` turns a :class:`Diagnosis` into
 
-- :class:`Corrections`, the data fixes found significant (repeated frames held still, the
+- :class:`Corrections`, the data fixes found significant (repeated frames dropped or held, the
   velocity sample shift and time offset, the gyro bias's mean, an ω rotation, a velocity
   scale, a residual extrinsic rotation, the disparity offset), applied by
   :meth:`Corrections.apply` (:func:`correct_course_data`);
@@ -32,7 +32,7 @@ from .diagnose import (
     with_disparity_offset,
 )
 
-__all__ = ["repeated_steps", "correct_course_data", "Corrections", "measured_model"]
+__all__ = ["REPEATED", "repeated_steps", "correct_course_data", "Corrections", "measured_model"]
 
 
 def repeated_steps(ds: Dataset) -> np.ndarray:
@@ -43,28 +43,37 @@ def repeated_steps(ds: Dataset) -> np.ndarray:
     return rep
 
 
+REPEATED = ("keep", "drop", "hold")
+
+
 def correct_course_data(ds: Dataset, *, model: MotionModel, disparity_offset: float,
-                        hold_repeated: bool, zero_lateral: bool = False) -> Dataset:
+                        repeated: str, zero_lateral: bool = False) -> Dataset:
     """A copy of a course Dataset with the given corrections (every value explicit):
 
     - ``model``: the twist that drives step k -> k+1 is ``corrected_twists(ds, model)`` (its
       sample shift, time offset, gyro bias, rotations and velocity scale);
-    - ``hold_repeated``: across a repeated frame (step t repeats t-1) the IMU does not move
-      (twist t-1 -> t set to 0) and the stale copy of the observations at t is dropped;
+    - ``repeated``: at a repeated frame (step t repeats t-1) "drop" drops the stale copy of
+      the observations at t, "hold" also holds the IMU still (twist t-1 -> t set to 0: the
+      camera stood still), "keep" changes nothing;
     - ``disparity_offset`` (px): ``uR ← uR - c``, so that every disparity grows by c;
     - ``zero_lateral``: v_y = v_z = 0 (IMU frame: y left, z up; a car does not slide).
 
     The time stamps and landmark numbering are unchanged, so results line up with the raw
     file step for step."""
+    if repeated not in REPEATED:
+        raise ValueError(f"correct_course_data: repeated must be one of {REPEATED}, got "
+                         f"{repeated!r}")
     out = with_disparity_offset(ds, disparity_offset) if disparity_offset else ds
     u = corrected_twists(out, model)  # (T-1, 6)
-    rep = repeated_steps(ds) if hold_repeated else np.zeros(ds.n_steps, dtype=bool)
-    u[rep[1:]] = 0.0
+    rep = repeated_steps(ds) if repeated != "keep" else np.zeros(ds.n_steps, dtype=bool)
+    if repeated == "hold":
+        u[rep[1:]] = 0.0
     if zero_lateral:
         u[:, 1:3] = 0.0
     twists = np.concatenate([u, ds.twists[-1:]], axis=0)
     keep = ~rep[out.obs_step]
     meta = {**out.meta, "corrections": {"model": _model_dict(model),
+                                        "repeated": repeated,
                                         "repeated_steps": int(rep.sum()),
                                         "zero_lateral": bool(zero_lateral),
                                         "disparity_offset": float(disparity_offset)}}
@@ -82,34 +91,42 @@ def _model_dict(model: MotionModel) -> dict:
 @dataclass
 class Corrections:
     """The data fixes of one file: a :class:`MotionModel` of the twists, the disparity offset
-    (px), whether repeated frames are held still, and one line per applied fix (``applied``;
-    empty: the file is used as it is)."""
+    (px), what to do at repeated frames (``drop_repeated``: drop their stale observations;
+    ``hold_repeated``: also hold the pose still there, which implies the drop), and one line
+    per applied fix (``applied``; empty: the file is used as it is)."""
 
     model: MotionModel = field(default_factory=MotionModel)
     disparity_offset: float = 0.0
     hold_repeated: bool = False
+    drop_repeated: bool = False
     applied: list = field(default_factory=list)
 
     @property
     def any(self) -> bool:
         return bool(self.applied)
 
+    @property
+    def repeated(self) -> str:
+        """The ``repeated`` argument of :func:`correct_course_data`: "hold", "drop" or "keep"."""
+        return "hold" if self.hold_repeated else "drop" if self.drop_repeated else "keep"
+
     def apply(self, ds: Dataset) -> Dataset:
         """``ds`` with these fixes (itself when there are none)."""
         if not self.any:
             return ds
         return correct_course_data(ds, model=self.model, disparity_offset=self.disparity_offset,
-                                   hold_repeated=self.hold_repeated)
+                                   repeated=self.repeated)
 
     def as_dict(self) -> dict:
         return {"model": _model_dict(self.model), "disparity_offset": self.disparity_offset,
-                "hold_repeated": self.hold_repeated, "applied": list(self.applied)}
+                "repeated": self.repeated, "applied": list(self.applied)}
 
 
 def measured_model(d: Diagnosis, **overrides) -> tuple[Corrections, SlamConfig]:
     """The corrections a diagnosis found significant and the filter of its measured noise.
 
-    Applied, each only when significant: the repeated frames (held still), the sample shift
+    Applied, each only when significant: the repeated frames (dropped, and the pose held still
+    there when the camera stood still, :attr:`Diagnosis.repeated_still`), the sample shift
     and the time offset, the gyro bias (its mean taken off ω; a bias state with the fit's 1σ
     as prior std, on when the bias or its drift is significant), the ω rotation, the velocity
     scale, the residual extrinsic rotation and the disparity offset. The filter:
@@ -131,14 +148,21 @@ def measured_model(d: Diagnosis, **overrides) -> tuple[Corrections, SlamConfig]:
             kw[name] = _parameter(name, q[name].value)
             lines.append(f"{what} {_vec(q[name].value)} ± {_vec(q[name].sigma, '')} {unit}"
                          .rstrip())
+    repeated = "keep"
     if d.repeated_frames.significant:
-        lines.append(f"{len(d.repeated_steps)} repeated frames held still")
+        repeated = "hold" if d.repeated_still else "drop"
+        lines.append(f"{len(d.repeated_steps)} repeated frames: " + (
+            "the pose held still there and the stale observations dropped (the camera stood "
+            f"still: motion ratio {d.repeated_motion.value[0]:.2f})" if repeated == "hold" else
+            "the stale observations dropped (the camera moved: motion ratio "
+            f"{d.repeated_motion.value[0]:.2f})"))
     c = d.disparity_offset
     if c.significant:
         lines.append(f"disparity offset {c.value[0]:+.3f} ± {c.sigma[0]:.3f} px")
     corr = Corrections(model=MotionModel(**kw), disparity_offset=float(c.value[0])
                        if c.significant else 0.0,
-                       hold_repeated=d.repeated_frames.significant, applied=lines)
+                       hold_repeated=repeated == "hold", drop_repeated=repeated == "drop",
+                       applied=lines)
     cfg = dict(sigma_px=float(d.sigma_px.value[0]), sigma_v=_rms(d.sigma_v.value),
                sigma_w=_rms(d.sigma_w.value))
     if d.gyro_bias.significant or d.gyro_bias_drift.significant:

@@ -14,7 +14,10 @@ into the corrections to apply and the filter to run (``(Corrections, SlamConfig)
 What :func:`diagnose` measures (each a :class:`Quantity` with its 1σ):
 
 - ``repeated_frames``: steps whose every observation is an exact copy of the step before
-  (count; ``steps``); exact copies are no noise, so any is significant;
+  (count; ``steps``); exact copies are no noise, so any is significant. ``repeated_motion``:
+  did the camera move across a repeated frame? The stereo motion over the two steps around it
+  (t-1 -> t+1) over the twists' (median ratio): about 1 when only the image is stale (drop
+  it), about 1/2 when the camera stood still for a step (hold the pose there too);
 - ``sample_shift`` and ``time_offset``: which velocity sample drives step k -> k+1 (the
   integer shift j in -2..2 whose twist fit costs least, the time offset held at 0), then the
   time offset δt fitted at that shift; the offset of the velocities is ``j·τ + δt``;
@@ -49,6 +52,7 @@ from dataclasses import asdict, dataclass, field, fields, replace
 import numpy as np
 from scipy.stats import chi2
 
+from ...core.lie import log_se3
 from ...data import Dataset
 from .fits import ModelFit, fit_motion_model
 from .motion import MotionModel, _u_dot, corrected_twists
@@ -125,6 +129,7 @@ class Diagnosis:
     velocity_scale: Quantity
     extrinsic_rotation: Quantity
     disparity_offset: Quantity
+    repeated_motion: Quantity
     sigma_px: Quantity
     sigma_v: Quantity
     sigma_w: Quantity
@@ -133,11 +138,17 @@ class Diagnosis:
     #: the fault quantities (a verdict matters), then the noise levels (always used)
     FAULTS = ("repeated_frames", "sample_shift", "time_offset", "gyro_bias", "gyro_bias_drift",
               "omega_rotation", "velocity_scale", "extrinsic_rotation", "disparity_offset")
-    NOISE = ("sigma_px", "sigma_v", "sigma_w")
+    NOISE = ("repeated_motion", "sigma_px", "sigma_v", "sigma_w")
 
     def quantities(self) -> dict:
         """{name: Quantity} in the order of the table."""
         return {k: getattr(self, k) for k in (*self.FAULTS, *self.NOISE)}
+
+    @property
+    def repeated_still(self) -> bool:
+        """True when the camera stood still across the repeated frames (hold the pose), False
+        when only the image was stale (drop it): the motion ratio is nearer 1/2 than 1."""
+        return bool(self.repeated_steps) and self.repeated_motion.value[0] < 0.75
 
     def significant(self) -> list:
         """The names of the faults found significant."""
@@ -183,6 +194,9 @@ class Diagnosis:
             thr = ", ".join(f"{t:.2g}" for t in q.threshold)
             verdict = ("significant" if q.significant else "not significant") \
                 if name in self.FAULTS else "measured"
+            if name == "repeated_motion":
+                verdict = ("stood still: hold" if self.repeated_still else "moved: drop") \
+                    if self.repeated_steps else "no repeated frame"
             lines.append(f"{name:<20s} {vals:<44s} {q.unit:<8s} {thr:<22s} {verdict}")
         lines.append("verdict: significant when |x| > 3σ and |x| > the threshold (the size "
                      "whose effect is a tenth of the measured noise's)")
@@ -210,30 +224,34 @@ def diagnose(ds: Dataset, *, bootstrap: int = 20, rng=0) -> Diagnosis:
     duration = ds.duration
     costs = shift_costs(ds, vo)
     shift = min(costs, key=costs.get)
-    fit = fit_motion_model(ds, vo, FIT_PARAMETERS, base=MotionModel(sample_shift=shift),
-                           bootstrap=bootstrap, rng=rng)
-    sigma = np.fmax(fit.sigma, np.nan_to_num(fit.sigma_boot, nan=0.0))
-    val = {lab: (float(x), float(s)) for lab, x, s in zip(fit.labels, fit.theta, sigma,
-                                                           strict=True)}
+    fit, val = _twist_fit(ds, vo, shift, bootstrap, rng)
+    u_dot = _u_dot(ds)
+    thr_dt = _time_offset_threshold(fit.noise, u_dot)
+    offset = shift * tau + val["time_offset"][0]
+    shift_q = Quantity.measured(offset, val["time_offset"][1], thr_dt, "s")
+    if shift and not shift_q.significant:  # noise chose the shift: fit at shift 0 instead
+        shift = 0
+        fit, val = _twist_fit(ds, vo, shift, bootstrap, rng)
+    shift_q = replace(shift_q, value=[float(shift)], sigma=[shift_q.sigma[0] / tau],
+                      threshold=[thr_dt / tau], unit="samples",
+                      significant=shift_q.significant and shift != 0,
+                      test=f"the shift j of least cost ({min(costs, key=costs.get):+d}), kept "
+                           f"when the offset |j·τ + δt| = {abs(offset) / tau:.3g} samples > 3σ "
+                           "and > threshold")
     s_v, s_v_sig, s_w, s_w_sig = twist_noise(ds, vo, fit, s_px)
     u = corrected_twists(ds, fit.model)
     rms_v = float(np.sqrt(np.mean(np.sum(u[:, :3] ** 2, 1))))
     rms_w = float(np.sqrt(np.mean(np.sum(u[:, 3:] ** 2, 1))))
-    u_dot = _u_dot(ds)
-    rms_vdot = float(np.sqrt(np.mean(np.sum(u_dot[:, :3] ** 2, 1))))
-    rms_wdot = float(np.sqrt(np.mean(np.sum(u_dot[:, 3:] ** 2, 1))))
     sv, sw = float(np.sqrt(np.mean(np.square(s_v)))), float(np.sqrt(np.mean(np.square(s_w))))
-    thr_dt = PRACTICAL * min(sv / max(rms_vdot, 1e-12), sw / max(rms_wdot, 1e-12))
+    thr_dt = _time_offset_threshold(np.r_[s_v, s_w], u_dot)
 
     def comps(name):
         labs = [lab for lab in fit.labels if lab.split("[")[0] == name]
         return [val[lab][0] for lab in labs], [val[lab][1] for lab in labs]
 
     b, b_sig = comps("gyro_bias")
-    dt, dt_sig = comps("time_offset")
     quarters, q_sig, drift_q = _bias_drift(ds, vo, fit, PRACTICAL * np.array(s_w))
     rep_steps = (np.flatnonzero(vo.repeated) + 1).tolist()
-    offset = shift * tau + dt[0]
     return Diagnosis(
         name=ds.name, n_steps=ds.n_steps, duration=duration, tau=tau,
         extrinsic=_extrinsic(ds), repeated_steps=rep_steps,
@@ -242,13 +260,8 @@ def diagnose(ds: Dataset, *, bootstrap: int = 20, rng=0) -> Diagnosis:
         repeated_frames=Quantity(value=[float(len(rep_steps))], sigma=[0.0], threshold=[0.0],
                                  significant=bool(rep_steps), unit="steps",
                                  test="any step whose observations all copy the step before"),
-        sample_shift=replace(Quantity.measured(offset, dt_sig[0], thr_dt, "s"),
-                             value=[float(shift)], unit="samples",
-                             test=f"shift j of least cost; j ≠ 0 and |j·τ + δt| = "
-                                  f"{abs(offset):.3g} s > 3σ and > threshold (s)")
-        if shift else Quantity(value=[0.0], sigma=[0.0], threshold=[thr_dt], significant=False,
-                               unit="samples", test="shift j of least cost"),
-        time_offset=Quantity.measured(dt, dt_sig, thr_dt, "s"),
+        sample_shift=shift_q,
+        time_offset=Quantity.measured(*comps("time_offset"), thr_dt, "s"),
         gyro_bias=Quantity.measured(b, b_sig, PRACTICAL * np.array(s_w), "rad/s"),
         gyro_bias_drift=drift_q,
         omega_rotation=Quantity.measured(*comps("omega_rotation"), PRACTICAL * sw / rms_w,
@@ -259,10 +272,56 @@ def diagnose(ds: Dataset, *, bootstrap: int = 20, rng=0) -> Diagnosis:
                                              PRACTICAL * sv / rms_v, "rad"),
         disparity_offset=Quantity.measured(vo.disparity_offset, vo.disparity_offset_sigma,
                                            PRACTICAL * np.sqrt(2.0) * s_px, "px"),
+        repeated_motion=_noise(*repeated_motion(ds, pairs, rep_steps), "",
+                               "stereo / twist motion over the 2 steps around a repeated frame"),
         sigma_px=_noise(s_px, s_px_sigma, "px", "robust scale of the two-view residuals"),
         sigma_v=_noise(s_v, s_v_sig, "m/s", "spread of v about the visual v, minus its own"),
         sigma_w=_noise(s_w, s_w_sig, "rad/s", "spread of ω about the visual ω, minus its own"),
     )
+
+
+def repeated_motion(ds: Dataset, pairs, rep_steps) -> tuple[float, float]:
+    """(median, its 1σ) over the repeated frames t (with t+1 not repeated) of the ratio of the
+    stereo translation from t-1 to t+1 to the twists' ``|τ_{t-1} v_{t-1} + τ_t v_t|``; NaN
+    without repeated frames. 1σ: ``1.25 · 1.4826 MAD / √n``."""
+    rep = np.asarray(rep_steps, int)
+    t = rep[(rep + 1 < ds.n_steps) & ~np.isin(rep + 1, rep)]
+    if not len(t):
+        return float("nan"), float("nan")
+    p2 = frame_pairs(ds, gap=2)
+    sel = np.isin(p2.step, t - 1)
+    step = p2.step[sel]
+    sub = replace(p2, step=step, landmark=p2.landmark[sel], z0=p2.z0[sel], z1=p2.z1[sel],
+                  p0=p2.p0[sel], J0=p2.J0[sel],
+                  starts=np.searchsorted(step, np.arange(ds.n_steps)))
+    vo = visual_odometry(ds, sub)
+    ok = vo.valid[t - 1]
+    vis = np.linalg.norm(log_se3(vo.D[t - 1])[:, :3], axis=1)
+    v, tau = ds.linear_velocity, ds.tau
+    twist = np.linalg.norm(tau[t - 1, None] * v[t - 1] + tau[t, None] * v[t], axis=1)
+    ratio = (vis / np.maximum(twist, 1e-9))[ok & (twist > 0)]
+    if not len(ratio):
+        return float("nan"), float("nan")
+    med = float(np.median(ratio))
+    return med, float(1.25 * 1.4826 * np.median(np.abs(ratio - med)) / np.sqrt(len(ratio)))
+
+
+def _twist_fit(ds: Dataset, vo: VisualOdometry, shift: int, bootstrap: int, rng):
+    """The robust twist fit of :data:`FIT_PARAMETERS` at a sample shift, and {label: (value,
+    σ)} with σ the larger of the Jacobian and the bootstrap one."""
+    fit = fit_motion_model(ds, vo, FIT_PARAMETERS, base=MotionModel(sample_shift=shift),
+                           bootstrap=bootstrap, rng=rng)
+    sigma = np.fmax(fit.sigma, np.nan_to_num(fit.sigma_boot, nan=0.0))
+    return fit, {lab: (float(x), float(s)) for lab, x, s in zip(fit.labels, fit.theta, sigma,
+                                                                strict=True)}
+
+
+def _time_offset_threshold(noise, u_dot) -> float:
+    """The practical threshold of a time offset: the δt whose effect ``δt·rms|u̇|`` is a
+    tenth of the noise of v or of ω (the smaller δt of the two)."""
+    rms = [float(np.sqrt(np.mean(np.sum(u_dot[:, a:a + 3] ** 2, 1)))) for a in (0, 3)]
+    sig = [float(np.sqrt(np.mean(np.square(noise[a:a + 3])))) for a in (0, 3)]
+    return PRACTICAL * min(s / max(r, 1e-12) for s, r in zip(sig, rms, strict=True))
 
 
 def _noise(value, sigma, unit, test) -> Quantity:
