@@ -21,6 +21,8 @@ import math
 import sys
 from pathlib import Path
 
+from .diagnose_command import add_diagnose, add_model_argument, choose_model
+
 __all__ = ["main", "build_parser", "rpe_name", "EXIT_CODES"]
 
 EXIT_INPUT, EXIT_FILTER, EXIT_OUTPUT, EXIT_INTERRUPT = 2, 3, 4, 130
@@ -120,6 +122,7 @@ def _add_run(sub) -> None:
     p.add_argument("--lag", type=_positive, default=None,
                    help="--mode smoother: the window in seconds (default 1)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    add_model_argument(p)
     p.set_defaults(func=_cmd_run)
 
 
@@ -149,6 +152,7 @@ def _cmd_run(args) -> int:
                         max_age=None if args.keep_all else args.max_age,
                         invariant=args.invariant)
     note = extrinsic_note(source, ds) if args.extrinsic == "auto" else ""
+    ds, config, model, model_lines = choose_model(args, ds, config, source)
 
     def ready():  # what load() says, once the input and --out have passed every check
         if note:
@@ -162,8 +166,9 @@ def _cmd_run(args) -> int:
 
         progress = partial(tqdm, desc=f"{args.mode} {ds.name}", unit="step", mininterval=0.5)
     summary = run(ds, args.mode, args.out, config=config, poses=args.poses, progress=progress,
-                  command=["vislam", *args.argv], source=source, on_ready=ready, lag=args.lag)
-    for line in report(summary):
+                  command=["vislam", *args.argv], source=source, on_ready=ready, lag=args.lag,
+                  model=model)
+    for line in [*model_lines, *report(summary)]:
         print(line)
     print(f"wrote into {args.out}:")
     for name in [*_manifest_files(args.out), MANIFEST]:
@@ -185,7 +190,7 @@ def _manifest_files(out) -> list[str]:
     return json.loads((Path(out) / MANIFEST).read_text(encoding="utf-8"))["files"]
 
 
-_BUILDERS.append(_add_run)
+_BUILDERS += [_add_run, add_diagnose]
 
 
 def _add_evaluate(sub) -> None:

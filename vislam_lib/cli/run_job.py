@@ -102,13 +102,16 @@ def _health_hint(ds, config: SlamConfig, sv: float, sw: float) -> str:
 
 def run(ds, mode: str = "slam", out="out", config: SlamConfig | None = None,
         poses: str = "dead-reckoning", progress=None, figure: bool = True, *,
-        command=None, source=None, on_ready=None, lag: float | None = None) -> dict:
+        command=None, source=None, on_ready=None, lag: float | None = None,
+        model: dict | None = None) -> dict:
     """Run ``mode`` on the Dataset ``ds`` and write the results into ``out``. Returns the
     summary (also written as ``summary.json``; an undefined figure is None there, with a
     ``<name>_reason``). ``command`` (the argv) goes into the manifest, ``source`` (the data
     file) into error messages; ``on_ready()`` is called once the input and ``out`` have
     passed their checks, before the computation. ``lag``: the smoother's window in seconds
-    (``--mode smoother`` only; default :data:`DEFAULT_LAG`)."""
+    (``--mode smoother`` only; default :data:`DEFAULT_LAG`). ``model``: what the data and
+    filter model are (the diagnosis and the corrections applied), recorded as summary.json's
+    ``model``."""
     if mode not in MODES:
         raise ValueError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
     if lag is not None and mode != "smoother":
@@ -134,7 +137,8 @@ def run(ds, mode: str = "slam", out="out", config: SlamConfig | None = None,
     try:
         if on_ready is not None:
             on_ready()
-        summary = _compute_and_stage(ds, mode, config, poses, progress, figure, outputs, lag)
+        summary = _compute_and_stage(ds, mode, config, poses, progress, figure, outputs, lag,
+                                     model)
         outputs.commit()
     except BaseException:
         outputs.abort()
@@ -143,7 +147,7 @@ def run(ds, mode: str = "slam", out="out", config: SlamConfig | None = None,
 
 
 def _compute_and_stage(ds, mode, config, poses, progress, figure, outputs: RunOutputs,
-                       lag=None) -> dict:
+                       lag=None, model=None) -> dict:
     gt = ds.gt_poses
     T0 = gt[0] if gt is not None else np.eye(4)
     sv, sw = default_noise(ds)
@@ -188,6 +192,8 @@ def _compute_and_stage(ds, mode, config, poses, progress, figure, outputs: RunOu
     runtime = time.perf_counter() - start
     summary["runtime_s"] = runtime
     summary["realtime_factor"] = ds.duration / runtime if runtime > 0 else float("inf")
+    if model is not None:
+        summary["model"] = model
     summary.update(_trajectory_figures(ds, mode, est, est_covs, dr, dr_covs))
     if landmarks is not None and gt is not None and ds.gt_landmarks is not None:
         summary["map_rmse_m"] = map_rmse(landmarks, ds.gt_landmarks)

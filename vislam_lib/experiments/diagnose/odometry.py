@@ -229,7 +229,9 @@ def _normal_equations(prob: _TwoViewProblem, res: _Residuals) -> _NormalEquation
 
 
 def _well_conditioned(S, ok) -> np.ndarray:
-    """(T-1,) bool: the pairs of ``ok`` whose reduced system S is well conditioned."""
+    """(T-1,) bool: the pairs of ``ok`` whose reduced system S is finite and well
+    conditioned."""
+    ok = ok & np.all(np.isfinite(S), axis=(1, 2))
     return ok & (np.linalg.cond(np.where(ok[:, None, None], S, np.eye(6))) < 1e12)
 
 

@@ -52,6 +52,7 @@ from dataclasses import asdict, dataclass, field, fields, replace
 import numpy as np
 from scipy.stats import chi2
 
+from ...core.errors import InputError
 from ...core.lie import log_se3
 from ...data import Dataset
 from .fits import ModelFit, fit_motion_model
@@ -155,8 +156,14 @@ class Diagnosis:
         return [k for k in self.FAULTS if getattr(self, k).significant]
 
     # ------------------------------------------------------------ JSON
+    def to_dict(self) -> dict:
+        """JSON-ready: an undefined number (NaN, e.g. ``repeated_motion`` without repeated
+        frames) is None."""
+        return _finite(asdict(self))
+
     def to_json(self, **kw) -> str:
-        return json.dumps(asdict(self), **kw)
+        """Strict JSON (no NaN) of :meth:`to_dict`."""
+        return json.dumps(self.to_dict(), allow_nan=False, **kw)
 
     @classmethod
     def from_json(cls, text: str) -> Diagnosis:
@@ -174,7 +181,8 @@ class Diagnosis:
         for k in (*cls.FAULTS, *cls.NOISE):
             if not isinstance(kw[k], dict) or set(kw[k]) != q_names:
                 raise ValueError(f"a diagnosis's '{k}' needs the keys {sorted(q_names)}")
-            kw[k] = Quantity(**kw[k])
+            kw[k] = Quantity(**{a: [np.nan if x is None else x for x in b]
+                                if isinstance(b, list) else b for a, b in kw[k].items()})
         kw["shift_costs"] = {int(s): float(c) for s, c in kw["shift_costs"].items()}
         return cls(**kw)
 
@@ -204,8 +212,21 @@ class Diagnosis:
         return lines
 
 
+def _finite(x):
+    """x (nested dicts and lists) with every non-finite float replaced by None."""
+    if isinstance(x, dict):
+        return {k: _finite(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_finite(v) for v in x]
+    if isinstance(x, float) and not np.isfinite(x):
+        return None
+    return x
+
+
 def _pm(v, s) -> str:
     digits = max(2, min(6, int(np.ceil(-np.log10(s))) + 1)) if s > 0 and np.isfinite(s) else 4
+    if not np.isfinite(v):
+        return "n/a"
     return f"{v:+.{digits}f} ± {s:.{digits}f}" if np.isfinite(s) else f"{v:+.4g}"
 
 
@@ -215,10 +236,10 @@ def diagnose(ds: Dataset, *, bootstrap: int = 20, rng=0) -> Diagnosis:
     how). ``bootstrap`` resamples of blocks of 25 steps give the σ of the twist fit;
     ``rng`` seeds them. Takes about 2 s on a 1000-step file."""
     pairs = frame_pairs(ds)
-    vo = visual_odometry(ds, pairs, estimate_disparity_offset=True)
+    vo = _odometry(ds, pairs, 1.0)
     s_px, s_px_sigma = pixel_noise(vo)
     if not 1 / 3 <= s_px <= 3.0:  # the Huber threshold is in units of σ_px: solve again
-        vo = visual_odometry(ds, pairs, sigma_px=s_px, estimate_disparity_offset=True)
+        vo = _odometry(ds, pairs, s_px)
         s_px, s_px_sigma = pixel_noise(vo)
     tau = float(np.median(ds.tau))
     duration = ds.duration
@@ -304,6 +325,26 @@ def repeated_motion(ds: Dataset, pairs, rep_steps) -> tuple[float, float]:
         return float("nan"), float("nan")
     med = float(np.median(ratio))
     return med, float(1.25 * 1.4826 * np.median(np.abs(ratio - med)) / np.sqrt(len(ratio)))
+
+
+#: the fewest step pairs with a stereo relative pose that a diagnosis needs (and a fifth)
+MIN_PAIRS = 30
+
+
+def _odometry(ds: Dataset, pairs, sigma_px) -> VisualOdometry:
+    """The visual odometry with the disparity offset, its failed pairs marked invalid; an
+    :class:`InputError` when too few pairs remain to measure anything."""
+    with np.errstate(all="ignore"):
+        vo = visual_odometry(ds, pairs, sigma_px=sigma_px, estimate_disparity_offset=True)
+    vo.valid &= np.all(np.isfinite(vo.twist), axis=1)
+    need = max(MIN_PAIRS, (ds.n_steps - 1) // 5)
+    if vo.valid.sum() < need or not np.isfinite(vo.disparity_offset):
+        raise InputError(f"{ds.name}: cannot diagnose the file: {int(vo.valid.sum())} of "
+                         f"{ds.n_steps - 1} step pairs have a stereo relative pose (at least "
+                         f"{need} needed: landmarks seen at consecutive steps, time steps "
+                         f"of the order of the frame rate; the largest is "
+                         f"{float(ds.tau.max()):.3g} s)")
+    return vo
 
 
 def _twist_fit(ds: Dataset, vo: VisualOdometry, shift: int, bootstrap: int, rng):
