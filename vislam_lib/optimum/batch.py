@@ -23,7 +23,7 @@ from ..core.errors import FilterHealthError, InputError
 from ..core.predict import dead_reckoning
 from ..core.slam import SlamConfig, SlamResult
 from .graph import DriveGraph, L, X, reprojection_errors, to_our_cov
-from .smoother import fixed_lag_smoother
+from .smoother import fixed_lag_smoother, gtsam_message
 
 __all__ = ["INITS", "batch_optimum", "build_batch_graph", "read_estimate", "pose_marginals"]
 
@@ -98,8 +98,7 @@ def batch_optimum(ds, config: SlamConfig | None = None, *, T0=None, init: str = 
     try:
         result = optimizer.optimize()
     except RuntimeError as err:  # GTSAM's IndeterminantLinearSystemException
-        raise FilterHealthError(f"batch optimum: the normal equations are singular ({err})"
-                                ) from err
+        raise FilterHealthError(f"batch optimum: {gtsam_message(err)}") from err
     final_error = graph.error(result)
     runtime = time.perf_counter() - start
     poses, landmarks = read_estimate(result, T, known)

@@ -49,10 +49,21 @@ def check_lag(lag) -> float:
 
 
 def _smoother(lag: float, relinearize_threshold: float):
+    """iSAM2 (Cholesky). Short lags are fragile, measured on simulated drives: at 0.3 s
+    (1000 steps, seed 0) and 0.5 s (120 steps, seed 1) its marginalization met an
+    "indeterminate linear system" (GTSAM's BatchFixedLagSmoother too, at 0.3 s); with QR
+    instead of Cholesky the 0.5 s run did not stop but diverged (ATE 7.3 m). A failure is
+    raised as a FilterHealthError, never returned."""
     params = gtsam.ISAM2Params()
     params.setRelinearizeThreshold(relinearize_threshold)
     params.relinearizeSkip = 1
     return gtsam.IncrementalFixedLagSmoother(min(lag, 1e12), params)
+
+
+def gtsam_message(err: Exception) -> str:
+    """GTSAM's multi-line exception text as one line: its first sentence."""
+    text = " ".join(str(err).split())
+    return text.split(". ")[0].rstrip(".")
 
 
 def fixed_lag_smoother(ds, config: SlamConfig | None = None, *, lag: float | None = 1.0,
@@ -95,7 +106,7 @@ def fixed_lag_smoother(ds, config: SlamConfig | None = None, *, lag: float | Non
             if covariances:
                 covs[t] = to_our_cov(smoother.marginalCovariance(X(t)))
         except RuntimeError as err:  # indeterminant system, a key marginalized too early
-            raise FilterHealthError(f"smoother, step {t}: {err}") from err
+            raise FilterHealthError(f"smoother, step {t}: {gtsam_message(err)}") from err
         poses[t] = est.atPose3(X(t)).matrix()
         _read_window(est, smoothed, landmarks)
         sizes[t] = est.dim()
