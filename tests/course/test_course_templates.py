@@ -81,13 +81,19 @@ def test_the_student_files_import_nothing_of_vislam_lib(path):
 
 def test_the_nbgrader_config_imports_vislam_lib_only_in_its_hook():
     """The instructor's config stubs release/*/vislam_lib with the instructor library, in
-    the post-convert hook: the only vislam_lib import is there, from the package."""
+    the post-convert hook, and bounds the message waits of autograde in Execute's
+    notebook-start hook: the only vislam_lib imports are there, from the package."""
     path = COURSE / "templates" / "nbgrader_config.py"
     tree = ast.parse(path.read_text(encoding="utf-8"), str(path))
     hooks = [n for n in tree.body if isinstance(n, ast.FunctionDef)]
-    assert [h.name for h in hooks] == ["_vislam_stub_release_library"]
+    assert [h.name for h in hooks] == ["_vislam_stub_release_library",
+                                       "_vislam_bound_message_waits"]
     assert {m for m, _, _ in imports(hooks[0]) if is_vislam(m)} == {"vislam_lib.course"}
+    assert {m for m, _, _ in imports(hooks[1]) if is_vislam(m)} == {"vislam_lib.course.grading"}
     assert callable(course.stub_library_dir)
+    text = path.read_text(encoding="utf-8")
+    assert "c.Execute.timeout = 60 " in text and \
+        "c.Execute.on_notebook_start = _vislam_bound_message_waits" in text
     assert path.read_text(encoding="utf-8").startswith(_CONFIG_HEADER)
 
 

@@ -14,18 +14,21 @@ BUILDERS = []
 def _add_execute(sub) -> None:
     p = sub.add_parser("execute", help="re-execute lesson notebooks and store their outputs")
     p.add_argument("notebooks", nargs="+", help="paths of .ipynb files, executed in place")
-    p.add_argument("--timeout", type=_whole(1), default=900, help="per-cell timeout in seconds")
+    p.add_argument("--timeout", type=_whole(1), default=600, help="per-cell timeout in seconds")
     p.set_defaults(func=_cmd_execute)
 
 
 def _cmd_execute(args) -> int:
-    from ..course.execute import execute_notebook
+    from ..course.execute import ExecutionError, execute_notebook
 
     for nb in args.notebooks:
         print(f"executing {nb}", flush=True)
-        execute_notebook(nb, timeout=args.timeout)
+        try:
+            execute_notebook(nb, timeout=args.timeout)
+        except ExecutionError as err:  # a failing or stalled cell: one line, the lesson kept
+            print(f"vislam execute: {err}", file=sys.stderr)
+            return 1
     return 0
-
 
 
 BUILDERS.append(_add_execute)

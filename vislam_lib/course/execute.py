@@ -13,7 +13,29 @@ import re
 import uuid
 from pathlib import Path
 
-__all__ = ["execute_notebook"]
+from .grading import _ANSI, bound_message_waits, exercise_title
+
+__all__ = ["execute_notebook", "ExecutionError"]
+
+
+class ExecutionError(RuntimeError):
+    """A lesson cell failed or timed out while ``vislam execute`` ran it."""
+
+
+def _first_line(text: str) -> str:
+    return next((ln.strip() for ln in _ANSI.sub("", text).splitlines() if ln.strip()), "")
+
+
+def _running_cell(nb) -> str:
+    """The cell nbclient stopped at (the one with an error output, else the first code cell
+    after the last one with an execution count), as ``cell N under “<section heading>”``."""
+    code = [i for i, c in enumerate(nb.cells) if c.cell_type == "code"]
+    failed = [i for i in code if any(o.get("output_type") == "error"
+                                     for o in nb.cells[i].get("outputs", []))]
+    last = max((i for i in code if nb.cells[i].get("execution_count")), default=-1)
+    i = failed[0] if failed else next((i for i in code if i > last), last)
+    title = exercise_title(nb, i) if i >= 0 else ""
+    return f"cell {i + 1}" + (f" under “{title}”" if title else "")
 
 _UUID = re.compile(r"(?<![0-9a-f])[0-9a-f]{32}(?![0-9a-f])")  # also inside IPY_MODEL_<id>
 
@@ -73,11 +95,17 @@ def _stable_widget_ids(nb, name: str) -> str:
     return nbformat.writes(nbformat.reads(text, as_version=4)) + "\n"
 
 
-def execute_notebook(path, timeout: int = 900, kernel_name: str = "python3") -> Path:
-    """Execute the notebook at ``path`` in place; returns its path."""
+def execute_notebook(path, timeout: int = 600, kernel_name: str = "python3") -> Path:
+    """Execute the notebook at ``path`` in place; returns its path. Each cell has
+    ``timeout`` s; every wait for a kernel message is bounded (:func:`bound_message_waits`:
+    widget cells keep their live comms here, their state is stored). A cell that fails or
+    times out raises :class:`ExecutionError` naming the notebook, the cell and its section;
+    the notebook is then left as it was."""
     import nbformat
     from nbclient import NotebookClient
+    from nbclient.exceptions import CellExecutionError, CellTimeoutError, DeadKernelError
 
+    bound_message_waits()
     path = Path(path)
     nb = nbformat.read(path, as_version=4)
     client = NotebookClient(
@@ -89,7 +117,12 @@ def execute_notebook(path, timeout: int = 900, kernel_name: str = "python3") -> 
         store_widget_state=True,
         coalesce_streams=True,  # one stdout output per cell, however the kernel chunked it
     )
-    client.execute()
+    try:
+        client.execute()
+    except (CellExecutionError, CellTimeoutError, DeadKernelError) as err:
+        what = (f"{err.ename}: {_first_line(err.evalue)}" if getattr(err, "ename", None)
+                else f"{type(err).__name__}: {_first_line(str(err))}")
+        raise ExecutionError(f"{path}: {_running_cell(nb)}: {what}") from err
     text = _stable_widget_ids(nb, path.stem)
     path.write_text(text, encoding="utf-8")
     return path

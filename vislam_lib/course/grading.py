@@ -37,7 +37,9 @@ __all__ = [
     "execute_cells",
     "exercise_title",
     "without_widgets",
+    "bound_message_waits",
     "WIDGET_STUB",
+    "POLL_INTERVAL",
 ]
 
 _ANSI = re.compile(r"\x1b\[[0-9;]*[A-Za-z]")
@@ -124,6 +126,47 @@ def without_widgets(nb) -> int:
     return n
 
 
+POLL_INTERVAL = 1.0  # s: the longest a client waits on one poll of a kernel channel
+
+
+def bound_message_waits(interval: float = POLL_INTERVAL) -> None:
+    """Make every wait of an asyncio kernel client (nbclient, so ``vislam execute``, this
+    grader and nbgrader) for one channel message poll at most ``interval`` s at a time,
+    retrying until the caller's own deadline. Idempotent; changes no result.
+
+    Why: nbclient waits for a cell's reply with one ``shell_channel.get_msg(timeout=<the
+    whole cell timeout>)`` and for its outputs with ``iopub_channel.get_msg(timeout=None)``.
+    If a poll misses the wake-up of a message that has arrived (jupyter/nbclient#312, with
+    widgets, and jupyter/nbconvert#2029), it returns only when its timeout fires: the run
+    sits idle for the whole cell timeout, then goes on without an error. With bounded
+    polls, each wait ends within ``interval`` s and the next poll reads a message already
+    queued at once (pyzmq checks the socket's events before it waits), so such a missed
+    wake-up costs at most ``interval`` s. A kernel that truly never answers still meets
+    the cell timeout, and the run fails naming the cell."""
+    from queue import Empty
+    from time import monotonic
+
+    from jupyter_client.channels import AsyncZMQSocketChannel
+
+    if getattr(AsyncZMQSocketChannel.get_msg, "_vislam_bounded", False):
+        return
+    unbounded = AsyncZMQSocketChannel.get_msg
+
+    async def get_msg(self, timeout: float | None = None):
+        deadline = None if timeout is None else monotonic() + timeout
+        while True:
+            left = interval if deadline is None else max(0.0, deadline - monotonic())
+            try:
+                return await unbounded(self, timeout=min(interval, left))
+            except Empty:
+                if deadline is not None and monotonic() >= deadline:
+                    raise
+
+    get_msg._vislam_bounded = True
+    get_msg.__doc__ = unbounded.__doc__
+    AsyncZMQSocketChannel.get_msg = get_msg
+
+
 def exercise_title(nb, index: int) -> str:
     """The heading of the Markdown section that cell ``index`` stands in (what JupyterLab's
     table of contents shows), e.g. ``Exercise 2 — the update (3 points)``; "" if none."""
@@ -147,6 +190,7 @@ def execute_cells(nb, cwd, *, root=None, timeout: int = 60, kernel_name: str = "
     from nbclient import NotebookClient
     from nbclient.exceptions import CellTimeoutError, DeadKernelError
 
+    bound_message_waits()
     env = dict(os.environ)
     if root is not None:
         parts = [str(Path(root).resolve())]

@@ -32,7 +32,7 @@ _FIRST = _ASSIGNMENTS[0] if _ASSIGNMENTS else ""
 
 c.CourseDirectory.root = _ROOT
 c.CourseDirectory.course_id = "vislam"
-c.Execute.timeout = 600
+c.Execute.timeout = 60  # s per cell: a stalled cell fails within a minute, naming the cell
 c.Autograde.exclude_overwriting = {a: list(_VISLAM["exercise_modules"]) for a in _ASSIGNMENTS}
 
 
@@ -56,3 +56,18 @@ def _vislam_stub_release_library(**_):
 
 
 c.GenerateAssignment.post_convert_hook = _vislam_stub_release_library
+
+
+def _vislam_bound_message_waits(**_):
+    """Execute's on_notebook_start hook: every wait for a kernel message polls at most 1 s at
+    a time (vislam_lib.course.grading.bound_message_waits), so a missed wake-up (widgets,
+    jupyter/nbclient#312) cannot idle a cell for its whole timeout."""
+    try:
+        from vislam_lib.course.grading import bound_message_waits
+    except ImportError:
+        sys.path.insert(0, os.path.join(_ROOT, "source", _FIRST))
+        from vislam_lib.course.grading import bound_message_waits
+    bound_message_waits()
+
+
+c.Execute.on_notebook_start = _vislam_bound_message_waits
