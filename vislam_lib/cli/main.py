@@ -312,7 +312,8 @@ def _cmd_check(args) -> int:
     print(ds.summary())
     print(f"frame-to-frame stereo reprojection error with the IMU twist "
           f"(median over {res['n_pairs']} pairs):")
-    for name, what in EXTRINSIC_CANDIDATES.items():
+    for name in res["medians"]:
+        what = EXTRINSIC_CANDIDATES[name]
         mark = "   <- chosen" if name == res["choice"] else ""
         med = res["medians"][name]
         shown = f"{med:8.2f}" if math.isfinite(med) else f"{'n/a':>8s}"

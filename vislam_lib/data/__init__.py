@@ -2,7 +2,8 @@
 
 ``dataset`` (the :class:`Dataset` of one drive, :func:`subsample`), ``npz_reader`` and
 ``npz_writer`` (:func:`load` and :func:`save` of the course's .npz files, CONTRIBUTING.md §2;
-``npz_features`` streams their features), ``extrinsic`` (the extrinsic check), ``errors``,
+``npz_features`` streams their features), ``npy_pickle`` (the newest year's pickled .npy,
+read without running pickled code; :func:`load` dispatches by the suffix), ``extrinsic`` (the extrinsic check), ``errors``,
 ``trajio`` (TUM/KITTI trajectory files), ``sim`` (the simulator), ``lesson_sets`` (the lesson
 datasets).
 """

@@ -1,8 +1,11 @@
 """The extrinsic check: which reading of a stored ``imu_T_cam`` makes a file self-consistent.
 
 A course file stores the extrinsic ``imu_T_cam`` (left optical frame -> IMU). Three readings
-are tested (:data:`EXTRINSIC_CANDIDATES`): as stored, with the flip ``diag(1,-1,-1,1)`` on the
-IMU side, or on the camera side. For each, every landmark seen at two consecutive steps is
+of an .npz file's are tested (:data:`NPZ_READINGS`): as stored, with the flip
+``diag(1,-1,-1,1)`` on the IMU side, or on the camera side; the newest year's .npy files store
+IMU -> camera transforms whose camera frame may be the optical one or a body-like frame
+(x forward, y left, z up) that needs the camera-to-optical rotation (:data:`NPY_READINGS`:
+raw or "optical"). For each, every landmark seen at two consecutive steps is
 triangulated at the first, moved with the measured twist and reprojected at the second; the
 reading with the smallest median frame-to-frame error wins. The course's real 03 file needs
 ``diag(1,-1,-1,1) @ imu_T_cam`` (CONTRIBUTING.md §2).
@@ -18,6 +21,9 @@ from .dataset import Dataset
 
 __all__ = [
     "FLIP",
+    "OPTICAL",
+    "NPZ_READINGS",
+    "NPY_READINGS",
     "EXTRINSIC_CANDIDATES",
     "CHECK_LIMITS",
     "extrinsic_candidates",
@@ -29,17 +35,28 @@ __all__ = [
 FLIP = np.diag([1.0, -1.0, -1.0, 1.0])
 """``diag(1,-1,-1,1)``: a rotation by π about x (y and z negated)."""
 
+OPTICAL = np.array([[0.0, -1.0, 0.0, 0.0], [0.0, 0.0, -1.0, 0.0], [1.0, 0.0, 0.0, 0.0],
+                    [0.0, 0.0, 0.0, 1.0]])
+"""``optical_T_camera``: a camera frame x forward, y left, z up to the optical frame x right,
+y down, z forward (the rotation the newest year's starter code applies before projecting)."""
+
 EXTRINSIC_CANDIDATES = {
     "raw": "imu_T_cam as stored",
     "flip": "diag(1,-1,-1,1) @ imu_T_cam (IMU-side flip)",
     "flip_camera": "imu_T_cam @ diag(1,-1,-1,1) (camera-side flip)",
+    "optical": "imu_T_cam @ optical_T_camera⁻¹ (the camera frame x forward, y left, z up "
+               "turned into the optical frame)",
 }
+NPZ_READINGS = ("raw", "flip", "flip_camera")
+NPY_READINGS = ("raw", "optical")
 
 
-def extrinsic_candidates(imu_T_cam) -> dict:
-    """The three readings of a stored extrinsic: raw, IMU-side flip, camera-side flip."""
+def extrinsic_candidates(imu_T_cam, names=NPZ_READINGS) -> dict:
+    """The readings ``names`` of a stored extrinsic (default: raw, IMU-side flip, camera-side
+    flip; also "optical")."""
     E = np.asarray(imu_T_cam, dtype=float)
-    return {"raw": E, "flip": FLIP @ E, "flip_camera": E @ FLIP}
+    every = {"raw": E, "flip": FLIP @ E, "flip_camera": E @ FLIP, "optical": E @ OPTICAL.T}
+    return {k: every[k] for k in names}
 
 
 def frame_to_frame_pairs(ds: Dataset):
@@ -85,7 +102,8 @@ def frame_to_frame_errors(ds: Dataset, imu_T_cam, limits: TriangulationLimits = 
     return err
 
 
-def check_extrinsic(ds: Dataset, limits: TriangulationLimits = CHECK_LIMITS) -> dict:
+def check_extrinsic(ds: Dataset, limits: TriangulationLimits = CHECK_LIMITS,
+                    names=None) -> dict:
     """Which reading of ``ds.imu_T_cam`` makes the file self-consistent.
 
     For each candidate ("raw", "flip" = ``diag(1,-1,-1,1) @ imu_T_cam``, "flip_camera" =
@@ -93,8 +111,12 @@ def check_extrinsic(ds: Dataset, limits: TriangulationLimits = CHECK_LIMITS) -> 
     (:func:`frame_to_frame_errors`) over all pairs with a disparity above
     ``limits.min_disparity``; the smallest median wins. On the course's real 03:
     flip 3.1 px, raw 8.8 px, flip_camera 12.7 px (with points up to 60 m only: 3.9, 11.4, 25.1).
+    ``names``: the readings tested (default: ``ds.meta["extrinsic_readings"]``, which the
+    newest year's loader sets to :data:`NPY_READINGS`, else :data:`NPZ_READINGS`).
     Returns ``{"medians": {name: px}, "choice": name, "n_pairs": n}`` (JSON-ready)."""
-    cands = extrinsic_candidates(ds.imu_T_cam)
+    if names is None:
+        names = tuple(ds.meta.get("extrinsic_readings", NPZ_READINGS))
+    cands = extrinsic_candidates(ds.imu_T_cam, names)
     medians, n = {}, 0
     for name_, E in cands.items():
         err = frame_to_frame_errors(ds, E, limits)

@@ -59,7 +59,8 @@ def load(path, extrinsic: str = "auto", *, quiet: bool = False, name: str | None
     to stderr (unless ``quiet``); "raw", "flip" or "flip_camera" force a reading of the
     stored ``imu_T_cam`` without the check. Every malformed input raises :class:`DataError`
     naming the file, the key, what was expected and what was found; object arrays are refused
-    (``allow_pickle=False``)."""
+    (``allow_pickle=False``). A path ending in ``.npy`` is read as the newest course year's
+    format (:func:`vislam_lib.data.npy_pickle.load_npy`, without running pickled code)."""
     if extrinsic not in ("auto", *EXTRINSIC_CANDIDATES):
         raise ValueError(f"load: extrinsic must be 'auto' or one of "
                          f"{list(EXTRINSIC_CANDIDATES)}, got {extrinsic!r}")
@@ -67,6 +68,10 @@ def load(path, extrinsic: str = "auto", *, quiet: bool = False, name: str | None
         raise DataError(f"the path is empty ({path!r}): expected the path of a course .npz "
                         "data file")
     path = Path(path)
+    if path.suffix.lower() == ".npy":
+        from .npy_pickle import load_npy
+
+        return load_npy(path, extrinsic, quiet=quiet, name=name)
     with _open_zip(path) as zf:
         members = _member_names(zf)
         try:
@@ -378,7 +383,7 @@ def _apply_extrinsic(ds: Dataset, path, extrinsic, quiet) -> Dataset:
     else:
         result = {"choice": extrinsic, "forced": True}
         choice = extrinsic
-    ds.imu_T_cam = extrinsic_candidates(stored)[choice]
+    ds.imu_T_cam = extrinsic_candidates(stored, EXTRINSIC_CANDIDATES)[choice]
     ds.meta = dict(meta, extrinsic_check=result)
     return ds
 
@@ -399,5 +404,5 @@ def _medians_text(result) -> str:
     if not result.get("n_pairs"):
         return "no frame-to-frame pairs to check (kept as stored)"
     med = result["medians"]
-    parts = ", ".join(f"{k} {med[k]:.1f} px" for k in EXTRINSIC_CANDIDATES)
+    parts = ", ".join(f"{k} {v:.1f} px" for k, v in med.items())
     return f"median frame-to-frame reprojection error {parts} ({result['n_pairs']} pairs)"

@@ -1,5 +1,6 @@
 """Writing a :class:`Dataset` as a course .npz file, bit-for-bit reproducibly
-(CONTRIBUTING.md §2: the keys, and the ground truth a simulated file carries)."""
+(CONTRIBUTING.md §2: the keys, and the ground truth a simulated file carries), or in the
+newest course year's pickled .npy format (:func:`save_npy`, for tests and simulations)."""
 
 from __future__ import annotations
 
@@ -10,11 +11,13 @@ from pathlib import Path
 
 import numpy as np
 
+from ..core.lie import inv_se3
 from .atomic import atomic_open
 from .dataset import Dataset
+from .extrinsic import OPTICAL
 from .npz_features import CHUNK_BYTES
 
-__all__ = ["save"]
+__all__ = ["save", "save_npy", "npy_extrinsics"]
 
 _ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 
@@ -109,3 +112,44 @@ def _write_features(zf: zipfile.ZipFile, ds: Dataset, dtype) -> None:
                 a, b = bounds[j], bounds[j + 1]
                 blk[lm[a:b] - m0, st[a:b]] = z[a:b, c]
                 fp.write(blk.tobytes())
+
+
+# ---------------------------------------------------------------- the newest year's .npy
+def npy_extrinsics(imu_T_cam, b, camera_frame: str = "body"):
+    """(extL_T_imu, extR_T_imu) of a left optical extrinsic ``imu_T_cam`` (4, 4) and a
+    baseline b (m): IMU -> left and right camera, the right one the left moved by b along the
+    optical x, in ``camera_frame`` "optical" or "body" (x forward, y left, z up: a reader
+    then needs the camera-to-optical rotation)."""
+    left = inv_se3(np.asarray(imu_T_cam, float))  # IMU -> left optical
+    shift = np.eye(4)
+    shift[0, 3] = -float(b)
+    right = shift @ left
+    if camera_frame == "optical":
+        return left, right
+    if camera_frame != "body":
+        raise ValueError(f"camera_frame must be 'optical' or 'body', got {camera_frame!r}")
+    return OPTICAL.T @ left, OPTICAL.T @ right
+
+
+def save_npy(path, dataset: Dataset, *, camera_frame: str = "body",
+             right_cu_shift: float = 0.0) -> Path:
+    """Write ``dataset`` in the newest course year's format: one .npy holding a pickled dict
+    (:mod:`vislam_lib.data.npy_pickle` lists the keys), as ``np.save(allow_pickle=True)``
+    writes it; no ground truth. ``camera_frame``: see :func:`npy_extrinsics`;
+    ``right_cu_shift`` (px): the right intrinsics' cu is the left's plus this, and the right
+    pixels move with it. Written atomically."""
+    ds = dataset
+    L, R = npy_extrinsics(ds.imu_T_cam, ds.b, camera_frame)
+    K_r = np.array(ds.K, float)
+    K_r[0, 2] += right_cu_shift
+    F = ds.features
+    seen = F[2] != -1
+    F[2][seen] += right_cu_shift
+    d = {"timestamps": np.asarray(ds.time_stamps, np.float64), "features": F,
+         "v_t": np.asarray(ds.linear_velocity, np.float64),
+         "w_t": np.asarray(ds.angular_velocity, np.float64), "K_l": np.asarray(ds.K, float),
+         "K_r": K_r, "extL_T_imu": L, "extR_T_imu": R}
+    path = Path(path)
+    with atomic_open(path, "w+b") as fh:
+        np.save(fh, np.array(d, dtype=object), allow_pickle=True)
+    return path
