@@ -14,13 +14,11 @@ from vislam_lib.core.slam.state import JointState
 from vislam_lib.core.slam.update import add_landmarks, update
 from vislam_lib.data import subsample
 from vislam_lib.data.sim import simulate
-from vislam_lib.experiments.ablation import student_t_pixels
 
 
 @pytest.fixture(scope="module")
 def small():
-    return student_t_pixels(subsample(simulate(n_steps=60, seed=3, sigma_px=0.5), every=8),
-                            dof=3.0, seed=2)
+    return subsample(simulate(n_steps=60, seed=3, sigma_px=0.5, pixel_dof=3.0), every=8)
 
 
 def test_weights_follow_the_formulas():
@@ -120,7 +118,7 @@ def test_student_t_update_fits_heavy_tailed_pixels():
     """Student-t pixels (ν = 4): the Gaussian filter told the scale gates 15 %; the
     Student-t update uses >= 90 % and its accepted NIS has the mean its law predicts
     (within 10 %), with a lower ATE."""
-    ds = student_t_pixels(simulate(n_steps=300, seed=5, sigma_px=0.5), dof=4.0, seed=1)
+    ds = simulate(n_steps=300, seed=5, sigma_px=0.5, pixel_dof=4.0)
     gauss = run_slam(ds, SlamConfig(sigma_px=0.5))
     cfg = SlamConfig(sigma_px=0.5, robust="student-t", robust_dof=4.0)
     rob = run_slam(ds, cfg)

@@ -1,7 +1,7 @@
-"""Lesson 06 on the course's real 03: the corrected data and the bias filter beat the report's
-model (skipped without the file), plus the flatness of a drive (core.metrics.altitude_ranges),
-the plot helpers of lessons.figures.real_data and the report script's refusal of a missing
-file (always run)."""
+"""Lesson 06 on the course's real 03: the ablation's rows separate the causes (skipped without
+the file), plus the flatness of a drive (core.metrics.altitude_ranges), the plot helpers of
+lessons.figures.real_data (the QQ plot of the NIS among them) and the report script's refusal
+of a missing file (always run)."""
 
 import importlib.util
 import time
@@ -13,9 +13,10 @@ import pytest
 
 from vislam_lib.core import metrics
 from vislam_lib.core.lie import exp_so3
-from vislam_lib.core.slam import SlamConfig, run_slam
+from vislam_lib.core.slam import robust
 from vislam_lib.data import load
-from vislam_lib.experiments import corrections
+from vislam_lib.experiments import ablation
+from vislam_lib.experiments.diagnose import diagnose
 from vislam_lib.lessons import figures
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -32,54 +33,34 @@ def _benchmark():
 # ------------------------------------------------------------------ the real 03
 @pytest.fixture(scope="module")
 def real(real_03_path):
-    return load(real_03_path, extrinsic="flip", quiet=True)
+    return load(real_03_path, extrinsic="auto", quiet=True)
 
 
-def test_corrections_find_the_repeated_frames(real):
-    fixed = corrections.correct_course_data(real)
-    n_rep = fixed.meta["corrections"]["repeated_steps"]
-    assert 150 <= n_rep <= 155, n_rep
-    assert fixed.n_steps == real.n_steps
-    # the stale copies of the observations are gone, the rest kept
-    assert len(real.obs_step) - len(fixed.obs_step) > 150 * 20
-    # held still across a repeated frame, and no lateral or vertical velocity
-    rep = corrections.repeated_steps(real)
-    assert np.all(fixed.twists[:-1][rep[1:]] == 0.0)
-    assert np.all(fixed.linear_velocity[:-1, 1:] == 0.0)  # the last sample drives no step
+@pytest.fixture(scope="module")
+def real_steps(real):
+    return {s.label: s for s in ablation.ablation_steps(diagnose(real))}
 
 
-def test_corrected_bias_filter_beats_the_reports_model(real):
+def test_the_ablation_separates_the_causes_on_the_real_03(real, real_steps):
+    """Lesson 06's rows on 03: the gyro bias taken off ω alone cuts the altitude range the
+    most; the data fixes together raise the gate's acceptance above 90 %; the measured
+    pixel noise (a robust scale) then gates the heavy tail, which the Student-t update and
+    the landmark check take back."""
     t0 = time.perf_counter()
-    base = run_slam(real, SlamConfig(sigma_px=2.0))
-    best = run_slam(corrections.correct_course_data(real), corrections.real_data_config())
+    rows = {k: ablation.run_row(real, real_steps[k])
+            for k in ("raw data, report's filter", "only: gyro bias off ω", "all data fixes",
+                      "+ bias state", "+ landmark health")}
     elapsed = time.perf_counter() - t0
-    fb, fx = metrics.real_data_figures(base), metrics.real_data_figures(best)
-    for r in (base, best):
-        assert np.all(np.isfinite(r.poses)) and np.all(np.isfinite(r.pose_covs))
-    assert np.all(np.isfinite(best.gyro_bias)) and np.all(best.gyro_bias_std > 0)
-    assert fx["altitude_range_m"] * 2 <= fb["altitude_range_m"], (fx, fb)
-    assert metrics.altitude_ranges(best.poses)[1] * 2 <= metrics.altitude_ranges(base.poses)[1]
-    assert fx["gate_accept_share"] >= 0.9 > fb["gate_accept_share"], (fx, fb)
-    assert fx["median_reprojection_px"] < fb["median_reprojection_px"]
-    # the bias is negative on every axis, as the stereo diagnosis finds (about -0.01 rad/s)
-    assert np.all(best.gyro_bias[-1] < 0), best.gyro_bias[-1]
-    assert elapsed < 60, f"two runs of the real 03 took {elapsed:.0f} s"
-
-
-def test_report_script_on_the_real_file(real_03_path, tmp_path, capsys, monkeypatch):
-    bench = _benchmark()
-    # two of the four rows keep this test short; the table and the JSON are the same code
-    rows = bench.configurations()
-    monkeypatch.setattr(bench, "configurations", lambda sigma_px=None: [rows[0], rows[2]])
-    out = tmp_path / "rows.json"
-    assert bench.main([str(real_03_path), "--json", str(out)]) == 0
-    text = capsys.readouterr().out
-    assert "corrected data + bias state" in text and "the real-data goal" in text
-    import json
-
-    got = json.loads(out.read_text())["rows"]
-    assert set(got) == {rows[0][0], rows[2][0]}
-    assert got[rows[2][0]]["gyro_bias_state"] and len(got[rows[2][0]]["gyro_bias"]) == 3
+    raw, bias_only = rows["raw data, report's filter"], rows["only: gyro bias off ω"]
+    assert raw.altitude > 100 and raw.accepted < 0.75, raw
+    assert bias_only.altitude < 0.5 * raw.altitude
+    assert rows["all data fixes"].accepted >= 0.9 > raw.accepted
+    best, gauss = rows["+ landmark health"], rows["+ bias state"]
+    assert best.altitude <= 30 and best.altitude < 0.2 * raw.altitude, best
+    assert best.accepted > gauss.accepted + 0.15, (best.accepted, gauss.accepted)
+    for r in rows.values():
+        assert np.isfinite(r.altitude) and np.isfinite(r.mean_nis)
+    assert elapsed < 60, f"five runs of the real 03 took {elapsed:.0f} s"
 
 
 # ------------------------------------------------------------------ always run
@@ -164,3 +145,24 @@ def test_draw_bias_estimate_without_truth():
         figures.draw_bias_estimate(ax, t, t[:2], t)
     plt.close(fig)
 
+
+
+def test_draw_nis_qq_puts_a_sample_of_the_law_on_the_diagonal():
+    import matplotlib.pyplot as plt
+
+    law = robust.nis_distribution("student-t", 4.0)
+    gate = 25.0
+    x = law.rvs(size=20000, random_state=np.random.default_rng(3))
+    x = x[x <= gate]
+    fig, ax = plt.subplots()
+    points, _ = figures.draw_nis_qq(ax, x, law, gate, max_points=500)
+    q, v = points.get_xdata(), points.get_ydata()
+    assert len(q) == 500 and np.all(np.diff(v) >= 0) and v.max() <= gate
+    assert np.median(np.abs(v - q)) < 0.05                      # on the diagonal
+    # against χ²₄ (both truncated at 9.488) the same sample leaves it, against its own law not
+    for dist, off in ((robust.nis_distribution(None), True), (law, False)):
+        p2, _ = figures.draw_nis_qq(ax, x[x <= 9.488], dist, 9.488)
+        assert (np.median(np.abs(p2.get_ydata() - p2.get_xdata())) > 0.1) == off
+    with pytest.raises(ValueError, match="at least one"):
+        figures.draw_nis_qq(ax, [], law, gate)
+    plt.close(fig)

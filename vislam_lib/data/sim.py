@@ -253,7 +253,8 @@ def simulate(scenario: str = "urban", n_steps: int | None = 1000, seed: int = 0,
              dropout: float = 0.08, min_track: int = 5, new_tracks: float = 6.5,
              flip_extrinsic: bool = False, faults: Faults | None = None,
              trajectory=None, time_stamps=None, dt: float = 0.1,
-             name: str | None = None, K=None, baseline: float | None = None) -> Dataset:
+             name: str | None = None, K=None, baseline: float | None = None,
+             pixel_dof: float | None = None) -> Dataset:
     """Simulate a stereo-inertial drive with ground truth.
 
     scenario: a built-in drive ("urban", "straight"), unless ``trajectory`` (T, 4, 4)
@@ -271,6 +272,8 @@ def simulate(scenario: str = "urban", n_steps: int | None = 1000, seed: int = 0,
         true one is in ``meta["true_imu_T_cam"]``).
     faults: :class:`Faults` applied to the measured velocities (and the pixels).
     K (3, 3), baseline (m): the stereo camera (default :data:`K_KITTI360`, :data:`BASELINE`).
+    pixel_dof: Student-t pixels with ν = pixel_dof and scale σ_px: each observation's noise
+        times ``√(ν/g)``, ``g ~ χ²_ν`` (a Gaussian scale mixture; ``meta["pixel_dof"]``).
 
     Deterministic for a seed: independent random streams drive the trajectory, the
     structure, the tracks, the pixel noise, the outliers and the velocity noise, so changing
@@ -291,6 +294,11 @@ def simulate(scenario: str = "urban", n_steps: int | None = 1000, seed: int = 0,
     obs_step, obs_landmark = _observation_rows(start, L)
     z_true, _ = project(cam_T_world, obs_step, landmarks[obs_landmark], K_s)
     z = z_true + sigma_px * rng.pix.standard_normal(z_true.shape)
+    if pixel_dof is not None:
+        if not (np.isfinite(pixel_dof) and pixel_dof > 0):
+            raise ValueError(f"simulate: pixel_dof must be a finite number > 0, got {pixel_dof}")
+        z = z_true + (z - z_true) * np.sqrt(pixel_dof / rng.pix.chisquare(pixel_dof, len(z)))[
+            :, None]
     z, outlier = _wrong_associations(z, z_true, obs_step, T, outlier_rate, sigma_px, rng.out)
     z[:, 2] += faults.disparity_offset
     if faults.repeated_frames:
@@ -302,6 +310,8 @@ def simulate(scenario: str = "urban", n_steps: int | None = 1000, seed: int = 0,
                  sigma_w=sigma_w, outlier_rate=outlier_rate, dropout=dropout,
                  min_track=min_track, new_tracks=new_tracks, flip_extrinsic=flip_extrinsic,
                  faults=faults, E_true=E_true)
+    if pixel_dof is not None:
+        meta["pixel_dof"] = float(pixel_dof)
     stored_E = FLIP @ E_true if flip_extrinsic else E_true
     return Dataset(time_stamps=stamps, obs_step=obs_step.astype(np.int64),
                    obs_landmark=obs_landmark.astype(np.int64), obs_z=z,

@@ -3,8 +3,9 @@
 ``plot_altitude`` (altitude over time, raw and with the best-fit plane removed,
 ``core.metrics.altitude_ranges``), ``draw_bias_estimate`` and ``plot_bias_estimate`` (a bias
 estimate inside its band, against the injected value), ``draw_against_sigma_px`` (a figure of
-a filter run against the pixel noise told to the filter, ``experiments.pixel_noise``). Their
-trajectory styles are in ``TRAJECTORY_STYLES``.
+a filter run against the pixel noise told to the filter, ``experiments.pixel_noise``),
+``draw_nis_qq`` (accepted NIS against the law the filter's pixel model gives them,
+``core.slam.robust``). Their trajectory styles are in ``TRAJECTORY_STYLES``.
 """
 
 from __future__ import annotations
@@ -12,9 +13,11 @@ from __future__ import annotations
 import numpy as np
 
 from ...core.metrics import altitude_ranges, plane_residual
+from ...core.slam.robust import nis_quantiles
 from .trajectories import AXIS_COLORS, TRAJECTORY_STYLES
 
-__all__ = ["plot_altitude", "draw_bias_estimate", "plot_bias_estimate", "draw_against_sigma_px"]
+__all__ = ["plot_altitude", "draw_bias_estimate", "plot_bias_estimate", "draw_against_sigma_px",
+           "draw_nis_qq"]
 
 
 def plot_altitude(t, trajectories: dict, flat: bool = True, axes=None,
@@ -139,3 +142,22 @@ def draw_against_sigma_px(ax, sigmas, values, target: float | None = None,
     ax.set_xlabel("σ_px told to the filter (px)")
     ax.grid(alpha=0.3, which="both")
     return line, target_line, marker
+
+
+def draw_nis_qq(ax, nis, dist, gate: float | None, label: str = "", color: str = "tab:blue",
+                max_points: int = 2000):
+    """QQ plot of accepted NIS values (n,) against ``dist`` (a frozen scipy law, e.g.
+    ``robust.nis_distribution(...)``) truncated at ``gate``: sorted values against the law's
+    quantiles, at most ``max_points`` evenly spaced ranks, and the diagonal. Points on the
+    diagonal: the residuals follow the law. Returns ``(points, diagonal)``."""
+    q, x = nis_quantiles(nis, dist, gate)
+    if len(x) == 0:
+        raise ValueError("draw_nis_qq: expected at least one NIS value")
+    k = np.unique(np.linspace(0, len(x) - 1, min(max_points, len(x))).round().astype(int))
+    (points,) = ax.plot(q[k], x[k], ".", ms=3, color=color, label=label or None)
+    top = max(float(q[-1]), float(x[-1]))
+    (diagonal,) = ax.plot([0, top], [0, top], "k--", lw=1.0)
+    ax.set_xlabel("quantile of the model's NIS law (truncated at the gate)")
+    ax.set_ylabel("accepted NIS, sorted")
+    ax.grid(alpha=0.3)
+    return points, diagonal
