@@ -6,6 +6,15 @@ them on one drive, all with the same ``SlamConfig`` (the noise levels the file s
 returns one :class:`Row` each: ATE against ground truth, mean pose NEES where a covariance
 is given, and wall time.
 
+Lesson 07's three reasons why a filter loses, each measured:
+
+- it linearizes once, at its first estimate: :func:`jacobian_error` measures how wrong the
+  landmark Jacobian is at a first-sighting triangulation, against depth;
+- a far point's depth is not Gaussian: :func:`depth_samples` triangulates noisy stereo pixels,
+  against :func:`depth_bias` (the second-order mean shift of ``z = f b / d``);
+- marginalized information is never revisited: :func:`lag_sweep` runs the fixed-lag smoother
+  with longer and longer windows.
+
 >>> from vislam_lib.data.sim import simulate
 >>> ds = simulate(n_steps=60, seed=2)
 >>> rows = compare(ds, ["dead reckoning", "batch optimum"])
@@ -22,13 +31,22 @@ from functools import partial
 
 import numpy as np
 
+from ..core.camera import (
+    TriangulationLimits,
+    landmark_from_stereo,
+    observe,
+    stereo_depth_std,
+    stereo_matrix,
+)
 from ..core.errors import InputError, MetricsError
+from ..core.lie import inv_se3
 from ..core.metrics import ate, nees
 from ..core.predict import dead_reckoning
 from ..core.slam import SlamConfig, run_slam, step_noises
 from ..optimum import batch_optimum, fixed_lag_smoother
 
-__all__ = ["Row", "ESTIMATORS", "compare", "smoother_estimator", "table", "mean_nees"]
+__all__ = ["Row", "ESTIMATORS", "compare", "smoother_estimator", "table", "mean_nees",
+           "jacobian_error", "depth_samples", "depth_bias", "LagSweep", "lag_sweep"]
 
 
 @dataclass(frozen=True)
@@ -115,3 +133,87 @@ def table(rows: list[Row]) -> list[str]:
         n = "n/a" if r.mean_nees is None else f"{r.mean_nees:.3g}"
         lines.append(f"{r.name:<{width}}  {r.ate_m:8.3f}  {n:>8}  {r.time_s:8.2f}")
     return lines
+
+
+def jacobian_error(depths, K, b: float, imu_T_cam, sigma_px: float = 1.0, n: int = 2000,
+                   rng=None) -> np.ndarray:
+    """How wrong a filter's first landmark Jacobian is: for a point straight ahead at each of
+    ``depths`` (m), triangulate ``n`` noisy stereo observations of it (``sigma_px``) and
+    compare the landmark block ``H_m`` of ``camera.observe`` at the triangulated point with
+    the one at the true point. Returns (len(depths),) median relative errors
+    ``‖H_m(m̂) - H_m(m)‖ / ‖H_m(m)‖`` (Frobenius). The pose is the identity."""
+    rng = np.random.default_rng(rng)
+    K_s, cam_T_imu = stereo_matrix(K, b), inv_se3(imu_T_cam)
+    out = []
+    for depth in np.atleast_1d(np.asarray(depths, dtype=float)):
+        m = (imu_T_cam @ np.array([0.0, 0.0, depth, 1.0]))[:3]
+        z = observe(K_s, cam_T_imu, np.eye(4), m[None]).z
+        zs = z + sigma_px * rng.standard_normal((n, 4))
+        m_hat, _, _, ok = landmark_from_stereo(zs, K, b, np.eye(4), imu_T_cam,
+                                               TriangulationLimits(max_depth=np.inf))
+        H = observe(K_s, cam_T_imu, np.eye(4), m[None]).H_map[0]
+        H_hat = observe(K_s, cam_T_imu, np.eye(4), m_hat[ok]).H_map
+        out.append(np.median(np.linalg.norm(H_hat - H, axis=(1, 2)) / np.linalg.norm(H)))
+    return np.array(out)
+
+
+def depth_samples(depth: float, f: float, b: float, sigma_px: float = 1.0, n: int = 20000,
+                  rng=None) -> np.ndarray:
+    """Stereo depths ``f b / (d + n_L - n_R)`` of a point at ``depth`` (m) with pixel noise
+    ``sigma_px`` on both images, as triangulation sees them (samples with a disparity
+    ``<= 0`` are rejected, as ``camera.triangulate`` does): (k,) metres, k <= n."""
+    rng = np.random.default_rng(rng)
+    d = f * b / depth + sigma_px * (rng.standard_normal(n) - rng.standard_normal(n))
+    return f * b / d[d > 0]
+
+
+def depth_bias(depth, f: float, b: float, sigma_px: float = 1.0):
+    """Second-order mean shift of the stereo depth ``z = f b / d``, ``σ_d = √2 σ``:
+    ``E[z] - z ≈ z σ_d² / d² = z³ σ_d² / (f b)²`` (a first-order, Gaussian, propagation
+    predicts none; its std is ``camera.stereo_depth_std``)."""
+    sigma_d = np.sqrt(2.0) * sigma_px
+    return np.asarray(depth, dtype=float) ** 3 * sigma_d**2 / (f * b) ** 2
+
+
+def gaussian_depth_std(depth, f: float, b: float, sigma_px: float = 1.0):
+    """The std a first-order (Gaussian) propagation gives the depth (``stereo_depth_std``)."""
+    return stereo_depth_std(depth, f, b, sigma_px)
+
+
+@dataclass(frozen=True)
+class LagSweep:
+    """The fixed-lag smoother at each lag (s) on one drive, with the filter and the batch as
+    references. errors: {lag: (filtering (T,), smoothed (T,))} position errors (m) after the
+    ATE alignment is *not* applied (the drive starts at the true pose); ate: {lag:
+    (filtering, smoothed)} m; ekf, batch: (T,) position errors, with their ATE in
+    ``ate_ekf``, ``ate_batch``; t: (T,) s."""
+
+    lags: tuple
+    t: np.ndarray
+    errors: dict
+    ate: dict
+    ekf: np.ndarray
+    batch: np.ndarray
+    ate_ekf: float
+    ate_batch: float
+
+
+def _position_error(poses, gt) -> np.ndarray:
+    return np.linalg.norm(poses[:, :3, 3] - gt[:, :3, 3], axis=1)
+
+
+def lag_sweep(ds, lags=(1.0, 2.0, 3.0, 5.0), config: SlamConfig | None = None) -> LagSweep:
+    """Run the smoother (no covariances) at every lag, and the EKF and the batch once."""
+    config = config or SlamConfig(sigma_px=float(ds.meta.get("sigma_px", 1.0)))
+    gt = ds.gt_poses
+    errors, ates = {}, {}
+    for lag in lags:
+        res = fixed_lag_smoother(ds, config, lag=float(lag), covariances=False)
+        errors[float(lag)] = (_position_error(res.poses, gt),
+                              _position_error(res.smoothed_poses, gt))
+        ates[float(lag)] = (ate(res.poses, gt).rmse, ate(res.smoothed_poses, gt).rmse)
+    ekf = run_slam(ds, config).poses
+    batch = batch_optimum(ds, config, covariances=False).poses
+    return LagSweep(tuple(float(x) for x in lags), ds.time_stamps - ds.time_stamps[0], errors,
+                    ates, _position_error(ekf, gt), _position_error(batch, gt),
+                    ate(ekf, gt).rmse, ate(batch, gt).rmse)

@@ -4,9 +4,12 @@ A full stereo bundle adjustment with IMU-twist between factors (:mod:`.graph`), 
 GTSAM's ``LevenbergMarquardtOptimizer``. It uses the future as well as the past, so it is
 the reference a filter is measured against (CONTRIBUTING.md §8).
 
-Where LM starts matters on a long drive. From dead reckoning and first-sighting
-triangulation (``init="dead-reckoning"``) it stalls in a poor local minimum: on a 1000-step
-simulated drive (seed 0) at an ATE of 32.9 m, worse than dead reckoning. So by default
+Where LM starts matters. From dead reckoning and first-sighting triangulation
+(``init="dead-reckoning"``) it stalls: on a 1000-step simulated drive (seed 0) at an ATE of
+32.9 m, worse than dead reckoning. Measured on a 250-step drive (seed 7): early steps push
+some landmarks behind a camera, where GTSAM's stereo factor has a constant error and a zero
+Jacobian, so they never come back (20 such factors held 99.9 % of the final cost). So by
+default
 (``init="smoother"``) it starts from a fixed-lag smoother's pass over the drive
 (:func:`~.smoother.fixed_lag_smoother`, lag ``init_lag`` s): the standard incremental
 initialization, after which LM converges in a few iterations.
