@@ -337,7 +337,8 @@ def test_release_tree_layout_and_data(fx_release):
                    if p.is_file())
     assert files == [".vislam-release", "README.md", "data/README.md", "data/points.csv",
                      "notebooks/01_basics.ipynb", "notebooks/02_uses.ipynb", "pyproject.toml",
-                     "tests/conftest.py", "tests/grading.py", "tests/test_exercises.py",
+                     "tests/conftest.py", "tests/grading.py", "tests/lessons.json",
+                     "tests/test_exercises.py",
                      "vislam_lib/__init__.py", "vislam_lib/lin.py"]  # no generated .npz
     assert (fx_release / "data" / "points.csv").read_bytes() == \
         (FIXTURE / "data" / "points.csv").read_bytes()
@@ -360,8 +361,8 @@ def test_student_readme_lists_exercises_by_lesson_with_points(fx_release):
     assert "5 exercises, 7 points" in readme
     assert "### 01 — Basics — `notebooks/01_basics.ipynb` (4 points)" in readme
     assert "| 01.2 | `vislam_lib/lin.py`: `axpy` | return a·x + y | `test_axpy` (1) |" in readme
-    assert "| 4 | `ex_square` (code) | Exercise 1 — square (2 points) | `test_square` (2) |" \
-        in readme
+    assert "| `ex_square` | Exercise 1 — square (2 points) | code | `test_square` (2) |" in readme
+    assert not re.search(r"\bcell \d|\| \d+ \| `ex_", readme)  # exercises by id, never a cell index
     assert "graded by hand (1)" in readme
     assert "| 02.1 | `vislam_lib/lin.py`: `Scaler.norm2` |" in readme
     assert readme.index("01 — Basics") < readme.index("02 — Uses the library")

@@ -37,13 +37,30 @@ def _runner_text() -> str:
     return (resources.files(_PACKAGE) / "grading.py").read_text(encoding="utf-8")
 
 
-def student_tests() -> dict[str, str]:
-    """The student tree's ``tests/`` folder: relative path -> text."""
-    return {
+LESSON_LIST = "tests/lessons.json"  # the lessons the student tests grade, written by a release
+
+
+def student_tests(lessons: list[LessonNotebook] | None = None) -> dict[str, str]:
+    """The student tree's ``tests/`` folder: relative path -> text; with ``lessons``, also
+    :data:`LESSON_LIST`, the lessons of the release by id, name, notebook and title (the
+    grader grades these and nothing else: a stray copy of a notebook is no lesson)."""
+    files = {
         "tests/conftest.py": template_text("student_conftest.py"),
         "tests/test_exercises.py": template_text("student_tests.py"),
         "tests/grading.py": _runner_text(),
     }
+    if lessons is not None:
+        files[LESSON_LIST] = lesson_list(lessons)
+    return files
+
+
+def lesson_list(lessons: list[LessonNotebook]) -> str:
+    """The JSON of :data:`LESSON_LIST`: ``{"lessons": [{"id", "name", "notebook", "title"}]}``,
+    in lesson order; ``id`` is the two-digit lesson number (the notebook's name if none)."""
+    rows = [{"id": f"{ls.number:02d}" if ls.number is not None else Path(ls.notebook).stem,
+             "name": Path(ls.notebook).stem, "notebook": ls.notebook, "title": ls.title}
+            for ls in lessons]
+    return json.dumps({"lessons": rows}, indent=1, ensure_ascii=False) + "\n"
 
 
 _DEFAULT_DEPS = ["numpy", "scipy", "matplotlib", "ipywidgets", "jupyterlab", "ipykernel",
@@ -143,8 +160,8 @@ def _student_readme(lessons: list[LessonNotebook], lib: list[LibraryExercise],
                            f"{_md_cell(ex.hint)} | {tested or '—'} |")
             out.append("")
         if ls.exercises:
-            out += ["Notebook exercises:", "",
-                    "| cell | exercise | what to do | tested by (points) |", "|---|---|---|---|"]
+            out += ["Notebook exercises (by the id of their cell and the heading above it):", "",
+                    "| exercise | what to do | kind | tested by (points) |", "|---|---|---|---|"]
             lib_names = [ex.function.split(".")[-1] for ex in ls.library]
             for ex in ls.exercises:
                 defined = _defined_names(ls, ex)
@@ -157,8 +174,7 @@ def _student_readme(lessons: list[LessonNotebook], lib: list[LibraryExercise],
                     (here if t.cell == ex.cell else f"`{t.ident}`")
                     + f" ({_fmt_points(t.points)})" for t in tests)
                 kind = "answer" if ex.cell_type == "markdown" else "code"
-                out.append(f"| {ex.cell + 1} | `{ex.ident}` ({kind}) | {ex.title or '—'} | "
-                           f"{tested or '—'} |")
+                out.append(f"| `{ex.ident}` | {ex.title or '—'} | {kind} | {tested or '—'} |")
             out.append("")
     if orphans:
         out += ["### Library exercises of lessons without a notebook here", "",
@@ -171,13 +187,17 @@ def _student_readme(lessons: list[LessonNotebook], lib: list[LibraryExercise],
         "",
         "```bash",
         "pytest                        # every lesson's test cells, one test each",
-        "pytest -k 01                  # one lesson (any part of the notebook name)",
+        "pytest -k 01                  # one lesson (any part of its name): only it is run",
         "```",
         "",
-        "Each test is one graded test cell, named `<notebook>::<grade_id>`. Before you start,",
-        "every test fails; a failure message names the test, its points, the exercise cell",
-        "or library function to complete, and the first earlier error in the notebook. When",
-        "all your exercises are done, `pytest` passes. " + (
+        "Each test is one graded test cell, named `<notebook>::<grade_id>`; the lessons graded",
+        "are those listed in `tests/lessons.json` (a copy of a notebook is not graded). Before",
+        "you start, every test fails; a failure message names the test, its points, the",
+        "exercise (its id and the heading above it) or library function to complete, and the",
+        "first earlier error in the notebook. A test switches off the library functions its",
+        "exercise re-implements, for your answer only: an answer that calls them fails with a",
+        "message saying so. Each cell has at most 60 s. When all your exercises are done,",
+        "`pytest` passes. " + (
             "Your instructor grades with more (hidden) tests, so also check your results "
             "against the lesson's text." if hidden else
             "Your instructor grades with these same test cells (nbgrader autograde, from the "

@@ -182,7 +182,7 @@ def _manifest(tree: SourceTree, nbs: dict, lessons: list[LessonNotebook],
                                          (tree.root / _DATA / "README.md").is_file()
                                          ).encode("utf-8")
     files["pyproject.toml"] = _student_pyproject(tree.root).encode("utf-8")
-    for rel, text in student_tests().items():
+    for rel, text in student_tests(lessons).items():
         files[rel] = text.encode("utf-8")
     listing = sorted([*files, _RELEASE_MARK])
     files[_RELEASE_MARK] = "\n".join([_MARK_TITLE, _MARK_FILES, *listing, ""]).encode("utf-8")
