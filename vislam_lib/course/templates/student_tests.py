@@ -23,7 +23,7 @@ from grading import grade_cells, run_notebook  # tests/grading.py
 ROOT = Path(__file__).resolve().parents[1]
 LESSONS = json.loads((ROOT / "tests" / "lessons.json").read_text(encoding="utf-8"))["lessons"]
 NOTEBOOKS = [ROOT / lesson["notebook"] for lesson in LESSONS]
-MISSING = [lesson for lesson, nb in zip(LESSONS, NOTEBOOKS) if not nb.is_file()]
+MISSING = [lesson for lesson in LESSONS if not (ROOT / lesson["notebook"]).is_file()]
 TIMEOUT = min(60, int(os.environ.get("VISLAM_CELL_TIMEOUT", "60")))
 CASES = [(nb, cell) for nb in NOTEBOOKS if nb.is_file()
          for cell in grade_cells(nbformat.read(nb, 4))]
