@@ -239,7 +239,7 @@ def diagnose(ds: Dataset, *, bootstrap: int = 20, rng=0) -> Diagnosis:
     vo = _odometry(ds, pairs, 1.0)
     s_px, s_px_sigma = pixel_noise(vo)
     if not 1 / 3 <= s_px <= 3.0:  # the Huber threshold is in units of σ_px: solve again
-        vo = _odometry(ds, pairs, s_px)
+        vo = _odometry(ds, pairs, s_px, D0=vo.D, iterations=3)
         s_px, s_px_sigma = pixel_noise(vo)
     tau = float(np.median(ds.tau))
     duration = ds.duration
@@ -331,11 +331,13 @@ def repeated_motion(ds: Dataset, pairs, rep_steps) -> tuple[float, float]:
 MIN_PAIRS = 30
 
 
-def _odometry(ds: Dataset, pairs, sigma_px) -> VisualOdometry:
-    """The visual odometry with the disparity offset, its failed pairs marked invalid; an
-    :class:`InputError` when too few pairs remain to measure anything."""
+def _odometry(ds: Dataset, pairs, sigma_px, D0=None, iterations=5) -> VisualOdometry:
+    """The visual odometry with the disparity offset (from ``D0``, default the report's
+    model), its failed pairs marked invalid; an :class:`InputError` when too few pairs
+    remain to measure anything."""
     with np.errstate(all="ignore"):
-        vo = visual_odometry(ds, pairs, sigma_px=sigma_px, estimate_disparity_offset=True)
+        vo = visual_odometry(ds, pairs, D0=D0, sigma_px=sigma_px, iterations=iterations,
+                             estimate_disparity_offset=True)
     vo.valid &= np.all(np.isfinite(vo.twist), axis=1)
     need = max(MIN_PAIRS, (ds.n_steps - 1) // 5)
     if vo.valid.sum() < need or not np.isfinite(vo.disparity_offset):
@@ -434,8 +436,9 @@ def _bias_drift(ds: Dataset, vo: VisualOdometry, fit: ModelFit, thr_b):
     Jacobian σ of the whole fit (the correlation of the residuals in time)."""
     labs = [f"gyro_bias[{i}]" for i in range(3)]
     idx = [fit.labels.index(lab) for lab in labs]
-    kappa = np.nanmedian(fit.sigma_boot[idx] / fit.sigma[idx]) if fit.sigma_boot.size else 1.0
-    kappa = float(kappa) if np.isfinite(kappa) and kappa > 1 else 1.0
+    ratio = fit.sigma_boot[idx] / fit.sigma[idx] if fit.sigma_boot.size else np.full(3, np.nan)
+    kappa = float(np.median(ratio)) if np.all(np.isfinite(ratio)) else 1.0
+    kappa = max(kappa, 1.0)
     n = ds.n_steps - 1
     edges = np.linspace(0, n, _QUARTERS + 1).astype(int)
     est, sig = [], []
