@@ -202,8 +202,10 @@ def _position_error(poses, gt) -> np.ndarray:
     return np.linalg.norm(poses[:, :3, 3] - gt[:, :3, 3], axis=1)
 
 
-def lag_sweep(ds, lags=(1.0, 2.0, 3.0, 5.0), config: SlamConfig | None = None) -> LagSweep:
-    """Run the smoother (no covariances) at every lag, and the EKF and the batch once."""
+def lag_sweep(ds, lags=(1.0, 2.0, 3.0, 5.0), config: SlamConfig | None = None,
+              ekf=None, batch=None) -> LagSweep:
+    """Run the smoother (no covariances) at every lag, and the EKF and the batch once (or
+    take their poses ``ekf``, ``batch`` (T, 4, 4), e.g. from :func:`compare`)."""
     config = config or SlamConfig(sigma_px=float(ds.meta.get("sigma_px", 1.0)))
     gt = ds.gt_poses
     errors, ates = {}, {}
@@ -212,8 +214,8 @@ def lag_sweep(ds, lags=(1.0, 2.0, 3.0, 5.0), config: SlamConfig | None = None) -
         errors[float(lag)] = (_position_error(res.poses, gt),
                               _position_error(res.smoothed_poses, gt))
         ates[float(lag)] = (ate(res.poses, gt).rmse, ate(res.smoothed_poses, gt).rmse)
-    ekf = run_slam(ds, config).poses
-    batch = batch_optimum(ds, config, covariances=False).poses
+    ekf = run_slam(ds, config).poses if ekf is None else ekf
+    batch = batch_optimum(ds, config, covariances=False).poses if batch is None else batch
     return LagSweep(tuple(float(x) for x in lags), ds.time_stamps - ds.time_stamps[0], errors,
                     ates, _position_error(ekf, gt), _position_error(batch, gt),
                     ate(ekf, gt).rmse, ate(batch, gt).rmse)

@@ -11,6 +11,8 @@ one, for a new topic):
 - :mod:`.cost` (lesson 04): the cost of a joint EKF update.
 - :mod:`.consistency` (lesson 05): ANEES sweeps, errors against σ, NIS histograms.
 - :mod:`.real_data` (lesson 06): altitude and a gyro-bias estimate.
+- :mod:`.optimum` (lesson 07): estimators side by side, the stereo depth against its
+  Gaussian, the first-sighting Jacobian error.
 
 Every public name is importable from here (``figures.plot_topdown``). Every ``draw_*``
 function takes the axes to draw on and returns the artists it added, so that lessons and
@@ -19,14 +21,16 @@ tests can inspect what was drawn. The widgets (:mod:`vislam_lib.lessons.widgets`
 """
 
 # each part names its public names once, in its __all__; this package re-exports them all
-from . import consistency, cost, frames, maps, planar, real_data, trajectories
+from . import consistency, cost, frames, maps, optimum, planar, real_data, trajectories
 from .consistency import *  # noqa: F403
 from .cost import *  # noqa: F403
 from .frames import *  # noqa: F403
 from .maps import *  # noqa: F403
+from .optimum import *  # noqa: F403
 from .planar import *  # noqa: F403
 from .real_data import *  # noqa: F403
 from .trajectories import *  # noqa: F403
 
 __all__ = [*planar.__all__, *frames.__all__, *trajectories.__all__, *maps.__all__,
-           *cost.__all__, *consistency.__all__, *real_data.__all__]  # lesson order
+           *cost.__all__, *consistency.__all__, *real_data.__all__,
+           *optimum.__all__]  # lesson order

@@ -26,6 +26,8 @@ One module per lesson, in lesson order:
   ``BAND_RUNS``, ``draw_anees_band``, ``anees_band_explorer``.
 - :mod:`.lesson06`: tuning the gyro-bias state, ``draw_bias_filter``, ``bias_explorer``; the
   pixel noise against the gate and the NIS, ``draw_pixel_noise``, ``pixel_noise_explorer``.
+- :mod:`.lesson07`: the smoother's lag against the filter and the batch, ``draw_lag``,
+  ``lag_explorer``.
 """
 
 from .lesson00 import draw_gain, draw_planar_map, gain_explorer, planar_map_explorer
@@ -49,6 +51,7 @@ from .lesson05 import (
     nees_explorer,
 )
 from .lesson06 import bias_explorer, draw_bias_filter, draw_pixel_noise, pixel_noise_explorer
+from .lesson07 import draw_lag, lag_explorer
 
 __all__ = [
     "draw_gain",
@@ -83,4 +86,6 @@ __all__ = [
     "bias_explorer",
     "draw_pixel_noise",
     "pixel_noise_explorer",
+    "draw_lag",
+    "lag_explorer",
 ]
