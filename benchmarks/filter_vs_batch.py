@@ -4,8 +4,8 @@
 
 Part 1, accuracy: on ``--seeds`` default drives (``vislam simulate --seed N``: σ_px 1,
 σ_v 0.3 m/s, σ_ω 0.05 rad/s), every estimator with the true noise levels: the standard EKF,
-the invariant EKF, the invariant EKF with the second-order observation noise
-(``vislam run``'s default), and the batch optimum (GTSAM Levenberg–Marquardt); ATE (m,
+each with and without the second-order observation terms (``SlamConfig(second_order=True)``;
+the invariant one with them is ``vislam run``'s default), and the batch optimum (GTSAM Levenberg–Marquardt); ATE (m,
 SE(3)-aligned) per seed, its ratio to the batch (mean and worst) and the run times.
 Part 2, consistency: ``--mc`` Monte Carlo runs of ``--mc-steps`` steps per filter, from an
 initial pose drawn from the filter's prior: the ANEES of the 6-dof pose error against the
@@ -28,6 +28,7 @@ from vislam_lib.experiments.slam_nees import slam_nees_run
 
 FILTERS = {
     "standard EKF": dict(),
+    "standard + 2nd order": dict(second_order=True),
     "invariant EKF": dict(invariant=True),
     "invariant + 2nd order": dict(invariant=True, second_order=True),
 }

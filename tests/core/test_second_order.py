@@ -11,7 +11,11 @@ from vislam_lib.core.metrics import ate, nees
 from vislam_lib.core.numdiff import fd_jacobian
 from vislam_lib.core.slam import SlamConfig, run_slam, run_slam_dense
 from vislam_lib.core.slam.models import StandardEKF
-from vislam_lib.core.slam.second_order import projection_hessians, second_order_noise
+from vislam_lib.core.slam.second_order import (
+    projection_hessians,
+    second_order_noise,
+    second_order_shift,
+)
 from vislam_lib.core.slam.state import JointState
 from vislam_lib.core.slam.update import compress_stereo, joint_update
 from vislam_lib.data.dataset import subsample
@@ -44,7 +48,8 @@ def test_hessians_match_finite_differences():
 
 
 def test_noise_is_the_covariance_of_the_quadratic_term():
-    """For e ~ N(0, Σ), Cov(½ eᵀ Hₐ e, ½ eᵀ Hᵦ e) = ½ tr(Hₐ Σ Hᵦ Σ) exactly."""
+    """For e ~ N(0, Σ), Cov(½ eᵀ Hₐ e, ½ eᵀ Hᵦ e) = ½ tr(Hₐ Σ Hᵦ Σ) exactly, and the mean
+    is ½ tr(Hₐ Σ)."""
     rng = np.random.default_rng(1)
     A = rng.standard_normal((3, 3))
     Sigma = A @ A.T + np.eye(3)
@@ -55,6 +60,8 @@ def test_noise_is_the_covariance_of_the_quadratic_term():
     quad = 0.5 * np.einsum("ni,aij,nj->na", e, Hs, e)
     assert np.allclose(dV, np.cov(quad.T), rtol=0.03, atol=0.03 * np.abs(dV).max())
     assert np.linalg.eigvalsh(dV).min() > -1e-12
+    shift = second_order_shift(Hs[None], Sigma[None])[0]  # E[½ eᵀ Hₐ e] = ½ tr(Hₐ Σ)
+    assert np.allclose(shift, quad.mean(axis=0), rtol=0.02, atol=0.02 * np.abs(shift).max())
 
 
 def test_far_uncertain_landmark_gets_more_noise_than_near_one():

@@ -118,7 +118,12 @@ def _add_run(sub) -> None:
     p.add_argument("--max-age", type=_whole(0), default=5,
                    help="steps without a sighting before a landmark is marginalized (default 5)")
     p.add_argument("--keep-all", action="store_true", help="never marginalize (teaching form)")
-    p.add_argument("--invariant", action="store_true", help="the right-invariant EKF")
+    p.add_argument("--filter", choices=["invariant", "standard"], default="invariant",
+                   help="the joint EKF's error model: right-invariant (default) or the "
+                        "report's standard one (lessons 04-05, 07)")
+    p.add_argument("--first-order", action="store_true",
+                   help="leave out the second-order observation terms (on by default: "
+                        "lesson 07)")
     p.add_argument("--lag", type=_positive, default=None,
                    help="--mode smoother: the window in seconds (default 1)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -150,7 +155,8 @@ def _cmd_run(args) -> int:
                             "(pass --sigma-px, e.g. --sigma-px 1)")
     config = SlamConfig(sigma_px=sigma_px, sigma_v=args.sigma_v, sigma_w=args.sigma_w,
                         max_age=None if args.keep_all else args.max_age,
-                        invariant=args.invariant)
+                        invariant=args.filter == "invariant",
+                        second_order=not args.first_order)
     note = extrinsic_note(source, ds) if args.extrinsic == "auto" else ""
     ds, config, model, model_lines = choose_model(args, ds, config, source)
 

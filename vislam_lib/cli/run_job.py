@@ -186,7 +186,8 @@ def _compute_and_stage(ds, mode, config, poses, progress, figure, outputs: RunOu
                 observations_accepted=res.stats["accepted"],
                 observations_rejected_gate=res.stats["rejected_gate"],
                 observations_rejected_geometry=res.stats["rejected_geometry"],
-                invariant=config.invariant, **real_data_figures(res))
+                invariant=config.invariant, second_order=config.second_order,
+                **real_data_figures(res))
     except FilterHealthError as err:
         raise FilterHealthError(f"{err}; {_health_hint(ds, config, sv, sw)}") from err
     runtime = time.perf_counter() - start
@@ -296,6 +297,14 @@ def _share(x) -> str:
     return "n/a" if x is None else f"{100 * x:.1f} %"
 
 
+def _filter_name(summary: dict) -> str:
+    """`` (invariant EKF, second order)`` and the like, for a filter run; else empty."""
+    if "invariant" not in summary:
+        return ""
+    kind = "invariant EKF" if summary["invariant"] else "standard EKF"
+    return f" ({kind}, {'second' if summary.get('second_order') else 'first'} order)"
+
+
 def report(summary: dict) -> list[str]:
     """The lines ``vislam run`` prints for ``summary`` (as written to ``summary.json``): a
     table with one row per trajectory (dead reckoning; SLAM or mapping; the ground truth
@@ -323,7 +332,8 @@ def report(summary: dict) -> list[str]:
              for row in cells]
     lines.insert(1, "-" * len(lines[0]))
     steps = f"{summary['steps']} steps, {_num(summary.get('duration_s'))} s of data"
-    lines.insert(0, f"{summary.get('data', '')}: {_ROW_LABELS[mode]}, {steps}")
+    lines.insert(0, f"{summary.get('data', '')}: {_ROW_LABELS[mode]}{_filter_name(summary)}, "
+                    f"{steps}")
     if has_gt:
         lines.append("ATE: the RMS position error after the best rigid alignment; drift: the "
                      "distance from the last estimated to the last true position (lesson 05).")

@@ -37,7 +37,7 @@ import numpy as np
 from ..core.lie import exp_se3
 from ..core.metrics import GATE_CHI2_4, ate, mahalanobis_sq, pose_error, rpe
 from ..core.predict import dead_reckoning, motion_noise
-from ..core.slam import SlamConfig, default_noise, run_slam
+from ..core.slam import SlamConfig, default_noise, run_msckf, run_slam
 from ..data import Dataset, subsample
 from ..data.sim import simulate
 
@@ -117,9 +117,10 @@ def _dead_reckoning(ds: Dataset, T0, prior_std: float):
 
 
 def _slam(ds: Dataset, T0, invariant: bool, prior_std: float, sigma_px: float,
-          second_order: bool = False) -> dict:
-    res = run_slam(ds, SlamConfig(sigma_px=sigma_px, prior_std=prior_std, invariant=invariant,
-                                  second_order=second_order), T0=T0)
+          second_order: bool = False, msckf: bool = False) -> dict:
+    cfg = SlamConfig(sigma_px=sigma_px, prior_std=prior_std, invariant=invariant,
+                     second_order=second_order)
+    res = run_msckf(ds, cfg, T0=T0) if msckf else run_slam(ds, cfg, T0=T0)
     out = pose_consistency(res.poses, res.pose_covs, ds.gt_poses)
     s = res.stats
     tested = s["accepted"] + s["rejected_gate"]
@@ -144,13 +145,16 @@ def dr_nees_run(seed: int, n_steps: int = 150, prior_std: float = DEFAULT_PRIOR_
 
 def slam_nees_run(seed: int, n_steps: int = 150, invariant: bool = False,
                   prior_std: float = DEFAULT_PRIOR_STD, sigma_px: float = 1.0,
-                  every: int | None = None, second_order: bool = False) -> dict:
+                  every: int | None = None, second_order: bool = False,
+                  msckf: bool = False) -> dict:
     """The joint SLAM EKF (``SlamConfig(sigma_px, prior_std, invariant, second_order)``,
-    other fields at their defaults) on the drive of ``seed``, from the sampled initial
-    pose: the :func:`pose_consistency` dict plus the NIS figures (see the module notes)."""
+    other fields at their defaults), or with ``msckf`` the invariant MSCKF
+    (:func:`~vislam_lib.core.slam.msckf.run_msckf`), on the drive of ``seed``, from the
+    sampled initial pose: the :func:`pose_consistency` dict plus the NIS figures (see the
+    module notes; the MSCKF has no per-observation NIS: ``nis_mean`` is NaN)."""
     ds = simulate_drive(seed, n_steps, sigma_px, every)
     T0 = sample_initial_pose(ds.gt_poses[0], prior_std, seed)
-    return _slam(ds, T0, invariant, prior_std, sigma_px, second_order)
+    return _slam(ds, T0, invariant, prior_std, sigma_px, second_order, msckf)
 
 
 def compare_nees_run(seed: int, n_steps: int = 150, prior_std: float = DEFAULT_PRIOR_STD,

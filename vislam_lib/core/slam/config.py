@@ -49,9 +49,10 @@ class SlamConfig:
         again at its next sighting (:mod:`.landmark_health`; a first sighting is never
         gated, so one wrong association would otherwise reject all later correct ones).
         None: never.
-    second_order: add to each observation's V the second-order term of its landmark's own
-        covariance, ``ΔVₐᵦ = ½ tr(∇²zₐ Σ_m ∇²zᵦ Σ_m)`` (:mod:`.second_order`): the scatter a
-        linearized update leaves out where the projection curves (the depth of far points).
+    second_order: the truncated second-order filter (:mod:`.second_order`): add to each
+        observation's V the term ``ΔVₐᵦ = ½ tr(∇²zₐ Σ_m ∇²zᵦ Σ_m)`` of its landmark's own
+        covariance and shift its predicted pixels by ``½ tr(∇²zₐ Σ_m)``: the scatter and
+        bias a linearized update leaves out where the projection curves (far depths).
     blas_threads: BLAS threads during the run. The matrices of one step are small
         (N ≈ 400), where a second thread costs more in synchronisation than it gives:
         one thread runs the real 03 about 5x faster on a 2-core machine. None: leave as is."""

@@ -7,12 +7,14 @@ from __future__ import annotations
 import time
 
 import numpy as np
+from scipy.linalg import block_diag
 
 from ..camera import landmark_from_stereo, observe
 from ..lie import adjoint, exp_se3
 from ..predict import check_motion
 from .config import SlamConfig, SlamResult, step_noises
 from .robust import gate_threshold, weight_function
+from .second_order import projection_hessians, second_order_noise, second_order_shift
 
 __all__ = ["run_slam_dense", "dense_joint_predict", "dense_joint_update", "dense_add_landmarks"]
 
@@ -27,10 +29,14 @@ def dense_joint_predict(mu, Sigma, u, tau: float, W):
     return mu @ exp_se3(tau * u), F @ Sigma @ F.T + Wf
 
 
-def dense_joint_update(mu, x, Sigma, ids, z, K_s, cam_T_imu, V, gate, weigh=None):
+def dense_joint_update(mu, x, Sigma, ids, z, K_s, cam_T_imu, V, gate, weigh=None,
+                       second_order: bool = False):
     """Gate and update with observations z (k, 4) of the initialized landmarks ids (k,):
     x (3M,) the stacked landmarks; ``weigh`` (NIS -> w, ``core.slam.robust``) makes the
-    noise of accepted observation i ``V / wᵢ``. Returns (μ, x, Σ, NIS of the accepted)."""
+    noise of accepted observation i ``V / wᵢ``; ``second_order`` adds to V the term
+    ``½ tr(∇²zₐ Σ_m ∇²zᵦ Σ_m)`` of each landmark's block Σ_m and shifts the predicted pixels
+    by ``½ tr(∇²zₐ Σ_m)`` (``core.slam.second_order``).
+    Returns (μ, x, Σ, NIS of the accepted)."""
     N = Sigma.shape[0]
     obs = observe(K_s, cam_T_imu, mu, x.reshape(-1, 3)[ids])
     r = z - obs.z
@@ -38,7 +44,13 @@ def dense_joint_update(mu, x, Sigma, ids, z, K_s, cam_T_imu, V, gate, weigh=None
     H_all[:, :, :6] = obs.H_pose
     for i, j in enumerate(ids):
         H_all[i, :, 6 + 3 * j:9 + 3 * j] = obs.H_map[i]
-    Si = H_all @ Sigma @ np.swapaxes(H_all, 1, 2) + V
+    Vi = np.repeat(np.asarray(V, dtype=float)[None], len(ids), axis=0)
+    if second_order:
+        blocks = np.array([Sigma[6 + 3 * j:9 + 3 * j, 6 + 3 * j:9 + 3 * j] for j in ids])
+        Hz = projection_hessians(K_s, cam_T_imu, mu, obs.q)
+        Vi += second_order_noise(Hz, blocks)
+        r = r - second_order_shift(Hz, blocks)
+    Si = H_all @ Sigma @ np.swapaxes(H_all, 1, 2) + Vi
     nis = np.einsum("ki,ki->k", r, np.linalg.solve(Si, r[..., None])[..., 0])
     ok = obs.q[:, 2] > 0
     if gate is not None:
@@ -47,7 +59,7 @@ def dense_joint_update(mu, x, Sigma, ids, z, K_s, cam_T_imu, V, gate, weigh=None
         return mu, x, Sigma, nis[ok]
     H = H_all[ok].reshape(-1, N)
     w = np.ones(int(ok.sum())) if weigh is None else weigh(nis[ok])
-    Rn = np.kron(np.diag(1.0 / w), V)
+    Rn = block_diag(*(Vi[ok] / w[:, None, None]))
     S = H @ Sigma @ H.T + Rn
     K = np.linalg.solve(S, H @ Sigma).T
     d = K @ r[ok].reshape(-1)
@@ -101,7 +113,8 @@ def run_slam_dense(ds, config: SlamConfig | None = None, T0=None) -> SlamResult:
         known = init[ids]
         if known.any():
             mu, x, Sigma, nis = dense_joint_update(mu, x, Sigma, ids[known], z[known], ds.K_s,
-                                                   ds.cam_T_imu, V, gate, weigh)
+                                                   ds.cam_T_imu, V, gate, weigh,
+                                                   config.second_order)
             if len(nis):
                 nis_all.append(nis)
         if (~known).any():

@@ -27,7 +27,7 @@ import numpy as np
 from scipy import stats
 
 from ..camera import observe
-from .second_order import observation_noise
+from .second_order import observation_terms
 from .update import joint_update, observation_nis
 
 __all__ = ["ROBUST_MODELS", "weights", "weight_function", "nis_distribution",
@@ -137,7 +137,8 @@ def robust_update(st, model, slots, z, K_s, cam_T_imu, V, gate, weigh=None, t: i
     nis = np.full(len(slots), np.nan)
     if front.any():
         if second_order:  # V + ΔV per observation, from the landmark's own covariance
-            V = observation_noise(st, model, slots, obs.q, front, K_s, cam_T_imu, V)
+            V, shift = observation_terms(st, model, slots, obs.q, front, K_s, cam_T_imu, V)
+            r = r - shift
         nis[front] = observation_nis(st, rows[front], Hp[front], Hm[front], r[front],
                                      V if V.ndim == 2 else V[front], t)
     tested = front & np.isfinite(nis)

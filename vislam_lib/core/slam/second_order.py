@@ -7,11 +7,11 @@ second-order expansion ``h(m̂ + e) ≈ h(m̂) + H e + ½ eᵀ ∇²hₐ e`` add
 
     ΔVₐᵦ = ½ tr(∇²hₐ Σ_m ∇²hᵦ Σ_m)        (a, b pixel components),
 
-and shifts the mean by ``½ tr(∇²hₐ Σ_m)`` (the second-order EKF, Gelb 1974, §6.1;
-Bar-Shalom et al. 2001, §10.3). Both come from the state's own covariance: no constant is
-tuned. The filter adds ΔV to V in the gate and in the update of each observation
-(``SlamConfig(second_order=True)``); the mean shift is left out, as in the usual
-second-order filter with a Gaussian assumption on the innovation covariance only.
+and shifts the mean by ``½ tr(∇²hₐ Σ_m)`` (the truncated second-order filter, Gelb 1974,
+§6.1; Bar-Shalom et al. 2001, §10.3). Both come from the state's own covariance: no constant
+is tuned. With ``SlamConfig(second_order=True)`` the filter adds ΔV to V and the shift to
+the predicted pixels, in the gate and in the update of each observation (the pose's own
+uncertainty is left out: it is small against a new landmark's depth).
 
 The Hessians of ``z = K_s π(q)``, ``q = oTi μ⁻¹ m̲`` w.r.t. the world point m are
 ``Aᵀ (Σᵢ K_s[a, i] ∇²πᵢ(q)) A`` with ``A = oTi[:3, :3] Rᵀ`` (q is affine in m) and, for
@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["projection_hessians", "second_order_noise", "observation_noise"]
+__all__ = ["projection_hessians", "second_order_noise", "second_order_shift", "observation_terms"]
 
 
 def projection_hessians(K_s, cam_T_imu, world_T_imu, q) -> np.ndarray:
@@ -50,12 +50,23 @@ def second_order_noise(hessians, Sigma_m) -> np.ndarray:
     return 0.5 * np.einsum("kaij,kbji->kab", M, M)
 
 
-def observation_noise(st, model, slots, q, front, K_s, cam_T_imu, V) -> np.ndarray:
-    """(k, 4, 4) noise of each observation of the landmarks in ``slots`` (k,): V plus, for
-    those in front of the camera (``front`` (k,) bool, optical points q (k, 4)), the
-    second-order term of their world covariance (``model.landmark_covariance``)."""
+
+def second_order_shift(hessians, Sigma_m) -> np.ndarray:
+    """(k, 4) ``½ tr(∇²zₐ Σ_m)``: how far the mean of the pixels lies from ``h(m̂)``."""
+    return 0.5 * np.einsum("kaij,kji->ka", np.asarray(hessians), np.asarray(Sigma_m))
+
+
+def observation_terms(st, model, slots, q, front, K_s, cam_T_imu, V):
+    """The second-order filter's terms for the observations of the landmarks in ``slots``
+    (k,): ``(Vᵢ (k, 4, 4), shift (k, 4))``, V plus ΔV and the mean shift of the pixels, for
+    those in front of the camera (``front`` (k,) bool, optical points q (k, 4)); from their
+    world covariances (``model.landmark_covariance``). The residual is then
+    ``z - h(m̂) - shift``."""
     Vi = np.repeat(np.asarray(V, dtype=float)[None], len(slots), axis=0)
+    shift = np.zeros((len(slots), 4))
     if np.any(front):
         Hz = projection_hessians(K_s, cam_T_imu, st.mu, q[front])
-        Vi[front] += second_order_noise(Hz, model.landmark_covariance(st, slots[front]))
-    return Vi
+        Sm = model.landmark_covariance(st, slots[front])
+        Vi[front] += second_order_noise(Hz, Sm)
+        shift[front] = second_order_shift(Hz, Sm)
+    return Vi, shift

@@ -1,0 +1,153 @@
+"""The invariant MSCKF: its track Jacobians against finite differences on the manifold, its
+null-space update against the textbook update with the point in the state under a flat
+prior, its triangulation against the truth, its consistency over Monte Carlo runs and its
+accuracy against the joint EKF on the simulator's ground truth."""
+
+from functools import partial
+
+import numpy as np
+import pytest
+
+from vislam_lib.core.camera import stereo_matrix
+from vislam_lib.core.errors import InputError
+from vislam_lib.core.lie import exp_se3, hat
+from vislam_lib.core.metrics import ate, nees_band
+from vislam_lib.core.numdiff import fd_jacobian
+from vislam_lib.core.slam import SlamConfig, run_msckf, run_slam
+from vislam_lib.core.slam.msckf import (
+    _tracks_rows,
+    _update,
+    _Window,
+    project_out_feature,
+    track_jacobians,
+    triangulate_tracks,
+)
+from vislam_lib.data.sim import simulate
+from vislam_lib.experiments.montecarlo import run_monte_carlo
+from vislam_lib.experiments.slam_nees import slam_nees_run
+
+K = np.array([[550.0, 0, 600], [0, 540.0, 180], [0, 0, 1]])
+B = 0.6
+K_S = stereo_matrix(K, B)
+CAM_T_IMU = np.array([[0, -1, 0, 0.1], [0, 0, -1, 0.2], [1, 0, 0, 0.3], [0, 0, 0, 1.0]])
+
+
+def _drive(n, rng):
+    """n poses moving forward along the IMU x axis (the camera's optical axis), a point ahead."""
+    poses = np.array([exp_se3(np.r_[1.0 * k, 0.1 * rng.standard_normal(2),
+                                    0.02 * rng.standard_normal(3)]) for k in range(n)])
+    f = np.array([n + 15.0, 2.0, 1.0]) + rng.standard_normal(3)
+    return poses, f
+
+
+def test_track_jacobians_match_finite_differences():
+    rng = np.random.default_rng(0)
+    poses, f = _drive(4, rng)
+    z, Hp, Hf, _ = track_jacobians(K_S, CAM_T_IMU, poses, f)
+    num_f = fd_jacobian(lambda x: track_jacobians(K_S, CAM_T_IMU, poses, x)[0], f)
+    assert np.allclose(Hf.reshape(-1, 3), num_f, rtol=1e-6, atol=1e-7)
+    for c in range(len(poses)):  # the invariant (left, world-frame) error of each pose
+        def z_of(xi, c=c):
+            P = poses.copy()
+            P[c] = exp_se3(xi) @ poses[c]
+            return track_jacobians(K_S, CAM_T_IMU, P, f)[0][c]
+        assert np.allclose(Hp[c], fd_jacobian(z_of, np.zeros(6)), rtol=1e-6, atol=1e-6)
+    # a global rigid motion changes no pixel: H_pose g + H_f (ρ + φ × f) = 0
+    g = rng.standard_normal(6)
+    assert np.allclose(Hp @ g + Hf @ (g[:3] + hat(g[3:]) @ f), 0, atol=1e-9)
+
+
+def test_triangulation_recovers_the_point():
+    rng = np.random.default_rng(1)
+    poses, f = _drive(6, rng)
+    z = track_jacobians(K_S, CAM_T_IMU, poses, f)[0] + 0.3 * rng.standard_normal((6, 4))
+    z[:, 3] = z[:, 1]
+    est, ok = triangulate_tracks(K_S, CAM_T_IMU, K, B, poses[None], z[None])
+    assert ok[0] and np.linalg.norm(est[0] - f) < 0.05 * np.linalg.norm(f - poses[0, :3, 3])
+    behind = z.copy()
+    behind[:, 2] = behind[:, 0] + 5.0  # negative disparity: nothing to start from
+    assert not triangulate_tracks(K_S, CAM_T_IMU, K, B, poses[None], behind[None])[1][0]
+
+
+def test_null_space_update_equals_point_in_state_with_flat_prior():
+    """Yang et al. 2017: the projected update is the textbook EKF update with the point
+    appended under a flat prior (here 1e10 m²), then marginalized."""
+    rng = np.random.default_rng(2)
+    n = 5
+    poses, f = _drive(n, rng)
+    win = _Window(poses[0], 0.01)
+    for t in range(n):
+        win.mu = poses[t] @ exp_se3(0.01 * rng.standard_normal(6))
+        win.propagate(np.zeros(6), 0.1, 1e-4 * np.eye(6))
+        win.clone(t)
+    z = track_jacobians(K_S, CAM_T_IMU, poses, f)[0] + rng.standard_normal((n, 4))
+    z[:, 3] = z[:, 1]
+    V = np.eye(4)
+
+    class Data:
+        K_s, cam_T_imu = K_S, CAM_T_IMU
+    Data.K, Data.b = K, B
+    H, r, fhat, ok, _, _ = _tracks_rows(win, Data, np.arange(n)[None], z[None], V, None, 1.0)
+    assert ok[0]
+    S0, mu0, clones0 = win.Sigma.copy(), win.mu.copy(), win.clones.copy()
+    # textbook: x = [ξ, δf], whitened full rows (uL, uR, v̄ with v̄'s variance 1/2)
+    zp, Hp, Hf, _ = track_jacobians(K_S, CAM_T_IMU, win.clones, fhat[0])
+    P = np.array([[1, 0, 0, 0], [0, 0, 1, 0], [0, 0.5, 0, 0.5]]) * np.array([[1], [1], [2**0.5]])
+    N = S0.shape[0]
+    Ha = np.zeros((3 * n, N + 3))
+    for c in range(n):
+        Ha[3 * c:3 * c + 3, 6 + 6 * c:12 + 6 * c] = P @ Hp[c]
+        Ha[3 * c:3 * c + 3, N:] = P @ Hf[c]
+    ra = np.concatenate([P @ (z[c] - zp[c]) for c in range(n)])
+    Sa = np.zeros((N + 3, N + 3))
+    Sa[:N, :N], Sa[N:, N:] = S0, 1e6 * np.eye(3)
+    Kg = np.linalg.solve(Ha @ Sa @ Ha.T + np.eye(3 * n), Ha @ Sa).T
+    delta = Kg @ ra
+    Sa_post = Sa - Kg @ Ha @ Sa
+    _update(win, H[0], r[0], 0)
+    assert np.allclose(win.Sigma, Sa_post[:N, :N], rtol=1e-5, atol=1e-7 * np.abs(S0).max())
+    assert np.allclose(win.mu, exp_se3(delta[:6]) @ mu0, atol=1e-7)
+    assert np.allclose(win.clones, exp_se3(delta[6:N].reshape(-1, 6)) @ clones0, atol=1e-7)
+
+
+def test_projection_removes_the_point_and_keeps_unit_noise():
+    rng = np.random.default_rng(3)
+    Hf, Hx, r = rng.standard_normal((12, 3)), rng.standard_normal((12, 7)), rng.standard_normal(12)
+    H2, r2 = project_out_feature(Hx, Hf, r)
+    Q2t = project_out_feature(np.eye(12), Hf, np.zeros(12))[0]
+    assert H2.shape == (9, 7) and np.allclose(Q2t @ Hf, 0) and np.allclose(Q2t @ Q2t.T, np.eye(9))
+    assert np.allclose(r2, Q2t @ r)
+
+
+@pytest.fixture(scope="module")
+def drive():
+    return simulate(n_steps=400, seed=5)
+
+
+def test_msckf_beats_the_joint_ekf_against_ground_truth(drive):
+    cfg = SlamConfig(sigma_px=1.0)
+    ms, ekf = run_msckf(drive, cfg), run_slam(drive, SlamConfig(sigma_px=1.0, invariant=True))
+    a_ms, a_ekf = ate(ms.poses, drive.gt_poses).rmse, ate(ekf.poses, drive.gt_poses).rmse
+    assert a_ms < 0.6 * a_ekf
+    assert ms.stats["accepted"] > 0.85 * ms.stats["observations"]
+    assert 0.8 < ms.stats["nis_per_dof"] < 1.2
+    assert ms.initialized.sum() > 0.8 * drive.n_landmarks
+    err = np.linalg.norm(ms.landmarks - drive.gt_landmarks, axis=1)[ms.initialized]
+    assert np.median(err) < 1.0
+
+
+def test_msckf_is_consistent_over_monte_carlo_runs():
+    """8 runs x 120 steps from initial poses drawn from the prior: the ANEES of the 6-dof pose
+    error stays inside the 95 % band of χ²₆ / 8 at most steps (measured: 98 % of the steps
+    of 10 runs x 150 steps, mean 6.2)."""
+    runs = 8
+    out = run_monte_carlo(partial(slam_nees_run, n_steps=120, msckf=True), list(range(runs)))
+    anees = out["nees"].mean(axis=0)
+    lo, hi = nees_band(6, runs)
+    assert lo < anees.mean() < hi
+    assert np.mean((anees >= lo) & (anees <= hi)) > 0.8
+
+
+def test_window_must_be_two_or_more(drive):
+    with pytest.raises(InputError, match="window"):
+        run_msckf(drive, window=1)

@@ -1,0 +1,328 @@
+"""A multi-state constraint Kalman filter (MSCKF, Mourikis & Roumeliotis 2007) with the
+right-invariant error of the joint filter: delayed, multi-view use of every feature track.
+
+The state is the current IMU pose and a sliding window of W pose clones, one per step,
+each with the invariant error ``T = exp(ξ^) T̂`` (world frame, ``ξ = [ρ; φ]``). No landmark
+enters the state. When a track ends, or when the clone it started on leaves the window, the
+feature is triangulated from all its stereo observations at the clones (Gauss–Newton on
+the pixels, clones held at their estimates), and its stacked residual
+
+    r = z - h(T̂, f̂) ≈ H_x ξ + H_f δf + n,   H_ξ,c = [-H_f,c, H_f,c f̂^]   (per clone c)
+
+is projected onto the left null space of H_f (``Q₂ᵀ``, from a QR of H_f): ``Q₂ᵀ r ≈ Q₂ᵀ H_x ξ +
+Q₂ᵀ n``, which no longer depends on the feature. That is the update: its linearization
+point is the multi-view estimate of the point, not a first stereo sighting, and a global
+rigid motion of the world (``ξ_c = g`` for every clone, ``δf = ρ_g + φ_g × f``) gives
+``H_x g + H_f δf = 0`` at any estimate, so the filter never gains information about it.
+Equivalent to the EKF update with the feature in the state under a flat prior, then
+marginalized (Yang et al. 2017): the tests check that.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+from scipy import stats
+from scipy.linalg import LinAlgError, cholesky, qr, solve_triangular
+from threadpoolctl import threadpool_limits
+
+from ..camera import dpi_dq, pi, triangulate
+from ..errors import FilterHealthError
+from ..lie import adjoint, exp_se3, hat, inv_se3
+from ..predict import check_motion
+from .config import SlamConfig, SlamResult, step_noises
+from .update import compress_stereo
+
+__all__ = ["track_jacobians", "triangulate_tracks", "project_out_feature", "run_msckf",
+           "DEFAULT_WINDOW"]
+
+DEFAULT_WINDOW = 25  # clones; a track longer than this is used in pieces
+
+
+def track_jacobians(K_s, cam_T_imu, poses, f):
+    """Stereo pixels of world points f (..., 3), each seen from its poses (..., n, 4, 4)
+    world_T_imu, with Jacobians: ``(z (..., n, 4), H_pose (..., n, 4, 6), H_f (..., n, 4, 3),
+    q (..., n, 4))``. H_pose is w.r.t. the invariant error ``T = exp(ξ^) T̂`` of each pose,
+    ``[-H_f, H_f f^]``."""
+    poses, f = np.asarray(poses, dtype=float), np.asarray(f, dtype=float)
+    R, p = poses[..., :3, :3], poses[..., :3, 3]
+    s = np.einsum("...ji,...j->...i", R, f[..., None, :] - p)  # Rᵀ (f - p), IMU frame
+    q = np.concatenate([s, np.ones(s.shape[:-1] + (1,))], axis=-1) @ np.asarray(cam_T_imu).T
+    z = pi(q) @ np.asarray(K_s).T
+    A = (np.asarray(K_s) @ dpi_dq(q)) @ np.asarray(cam_T_imu)[:, :3]  # ∂z/∂s, (..., n, 4, 3)
+    H_f = A @ np.swapaxes(R, -1, -2)
+    H_pose = np.concatenate([-H_f, H_f @ hat(f)[..., None, :, :]], axis=-1)
+    return z, H_pose, H_f, q
+
+
+def triangulate_tracks(K_s, cam_T_imu, K, b, poses, z, iterations: int = 5,
+                       min_depth: float = 1.0):
+    """Gauss–Newton estimates of g points, each from its n stereo sightings z (g, n, 4) at
+    poses (g, n, 4, 4), started from the stereo triangulation of each point's sighting
+    with the largest disparity. Returns ``(f (g, 3), ok (g,))``; not ok where no start
+    triangulates or the point ends within ``min_depth`` of (or behind) a camera."""
+    z = np.asarray(z, dtype=float)
+    g = len(z)
+    best = np.argmax(z[..., 0] - z[..., 2], axis=1)
+    zb, Tb = z[np.arange(g), best], poses[np.arange(g), best]
+    p_c, _, ok = triangulate(zb, K, b)
+    p_c[~ok] = (0.0, 0.0, 10.0)  # a finite stand-in, never reported (ok stays False)
+    imu_T_cam = inv_se3(cam_T_imu)
+    s = p_c @ imu_T_cam[:3, :3].T + imu_T_cam[:3, 3]  # IMU frame
+    f = np.einsum("gij,gj->gi", Tb[:, :3, :3], s) + Tb[:, :3, 3]
+    for _ in range(iterations):
+        zp, _, H_f, q = track_jacobians(K_s, cam_T_imu, poses, f)
+        J = H_f.reshape(g, -1, 3)
+        JtJ = np.swapaxes(J, 1, 2) @ J + 1e-12 * np.eye(3)
+        Jtr = np.einsum("gmi,gm->gi", J, (z - zp).reshape(g, -1))
+        step = np.linalg.solve(JtJ, Jtr[..., None])[..., 0]
+        f = f + step
+        if np.abs(step).max() < 1e-9 * max(1.0, np.abs(f).max()):
+            break
+    q = track_jacobians(K_s, cam_T_imu, poses, f)[3]
+    ok &= (q[..., 2] > min_depth).all(axis=1) & np.isfinite(f).all(axis=1)
+    return f, ok
+
+
+def project_out_feature(H_x, H_f, r):
+    """Left null-space projection of stacked tracks: with ``H_f = [Q₁ Q₂] [R; 0]``
+    (..., m, 3), return ``(Q₂ᵀ H_x, Q₂ᵀ r)`` (m - 3 rows each). Rows must be whitened
+    (unit noise): Q₂ is orthonormal, so the projected noise stays the identity."""
+    Q = np.linalg.qr(H_f, mode="complete")[0]
+    Q2t = np.swapaxes(Q[..., :, 3:], -1, -2)
+    return Q2t @ H_x, np.einsum("...ij,...j->...i", Q2t, r)
+
+
+_CHI2_PPF: dict = {}
+
+
+def _chi2_ppf(p: float, dof: int) -> float:
+    """χ²_dof quantile at p, remembered (the gate of a track of 3n - 3 rows)."""
+    key = (p, dof)
+    if key not in _CHI2_PPF:
+        _CHI2_PPF[key] = float(stats.chi2.ppf(p, dof))
+    return _CHI2_PPF[key]
+
+
+class _Window:
+    """The current pose ``mu``, the clones (c, 4, 4) and their steps, and one Σ over
+    ``[ξ_current, ξ_clone 1, ..., ξ_clone c]`` (6 + 6c rows)."""
+
+    def __init__(self, T0, prior_std: float):
+        self.mu = np.array(T0, dtype=float)
+        self.clones = np.zeros((0, 4, 4))
+        self.steps = np.zeros(0, dtype=int)
+        # the prior on T0 is stated as a right perturbation; in the world frame Ad(T0) δ
+        A = adjoint(self.mu)
+        self.Sigma = prior_std**2 * A @ A.T
+
+    def propagate(self, u, tau, W) -> None:
+        """``μ ← μ exp(τ u^)``; ``Σ_cc ← Σ_cc + Ad(μ⁺) W Ad(μ⁺)ᵀ`` (invariant: F = I)."""
+        self.mu = self.mu @ exp_se3(tau * u)
+        G = adjoint(self.mu)
+        self.Sigma[:6, :6] += G @ W @ G.T
+
+    def clone(self, t: int) -> None:
+        """Append a clone of the current pose (its rows and columns copy the current
+        pose's: ``Σ ← J Σ Jᵀ`` with ``J = [I; I₆ 0]``)."""
+        n = self.Sigma.shape[0]
+        S = np.empty((n + 6, n + 6))
+        S[:n, :n] = self.Sigma
+        S[n:, :n] = self.Sigma[:6]
+        S[:n, n:] = self.Sigma[:, :6]
+        S[n:, n:] = self.Sigma[:6, :6]
+        self.Sigma = S
+        self.clones = np.concatenate([self.clones, self.mu[None]])
+        self.steps = np.append(self.steps, t)
+
+    def drop_oldest(self) -> None:
+        keep = np.r_[0:6, 12:self.Sigma.shape[0]]
+        self.Sigma = self.Sigma[np.ix_(keep, keep)]
+        self.clones, self.steps = self.clones[1:], self.steps[1:]
+
+    def retract(self, delta) -> None:
+        """``T ← exp(δ^) T`` for the current pose and every clone."""
+        self.mu = exp_se3(delta[:6]) @ self.mu
+        d = delta[6:].reshape(-1, 6)
+        self.clones = np.einsum("nij,njk->nik", exp_se3(d), self.clones)
+
+    def pose_covariance(self) -> np.ndarray:
+        """(6, 6) in the series' convention (right perturbation): ``Ad(μ⁻¹) Σ Ad(μ⁻¹)ᵀ``."""
+        A = adjoint(inv_se3(self.mu))
+        return A @ self.Sigma[:6, :6] @ A.T
+
+
+def _tracks_rows(win: _Window, ds, steps, z, V, gate_p, min_depth):
+    """The projected, whitened rows of g tracks of n sightings each (steps (g, n), pixels
+    z (g, n, 4)): ``(H (g, 3n-3, N), r (g, 3n-3), f (g, 3), ok (g,), nis (g,), info (g, 3,
+    3))``; ok: the point triangulates and its NIS passes the χ² gate of 3n - 3 degrees of
+    freedom; info ``H_fᵀ H_f`` (whitened) the pixels' information on the point."""
+    g0, n = steps.shape
+    slot = np.searchsorted(win.steps, steps)
+    f, ok = triangulate_tracks(ds.K_s, ds.cam_T_imu, ds.K, ds.b, win.clones[slot], z,
+                               min_depth=min_depth)
+    N = win.Sigma.shape[0]
+    out_H, out_r = np.zeros((g0, 3 * n - 3, N)), np.zeros((g0, 3 * n - 3))
+    out_nis, out_info = np.full(g0, np.inf), np.zeros((g0, 3, 3))
+    if not ok.any():
+        return out_H, out_r, f, ok, out_nis, out_info
+    tri = np.flatnonzero(ok)  # the rest is computed for the points that triangulate
+    slot, z, f = slot[tri], z[tri], f[tri]
+    g = len(tri)
+    poses = win.clones[slot]
+    zp, Hp, Hf, _ = track_jacobians(ds.K_s, ds.cam_T_imu, poses, f)
+    Hp, Hf, r, Vd = compress_stereo(Hp.reshape(g * n, 4, 6), Hf.reshape(g * n, 4, 3),
+                                    (z - zp).reshape(g * n, 4), V)
+    w = 1.0 / np.sqrt(Vd)  # whiten: unit noise
+    Hp = (Hp * w[:, None]).reshape(g, n, 3, 6)
+    Hf = (Hf * w[:, None]).reshape(g, 3 * n, 3)
+    r = (r * w).reshape(g, 3 * n)
+    Hx = np.zeros((g, 3 * n, 6 * n))  # the columns of each track's own clones
+    for i in range(n):
+        Hx[:, 3 * i:3 * i + 3, 6 * i:6 * i + 6] = Hp[:, i]
+    H2, r2 = project_out_feature(Hx, Hf, r)
+    cols = (6 + 6 * slot[:, :, None] + np.arange(6)).reshape(g, 6 * n)
+    H = np.zeros((g, 3 * n - 3, N))
+    H[np.arange(g)[:, None, None], np.arange(3 * n - 3)[None, :, None], cols[:, None, :]] = H2
+    Sc = win.Sigma[cols[:, :, None], cols[:, None, :]]  # (g, 6n, 6n)
+    S = H2 @ Sc @ np.swapaxes(H2, 1, 2) + np.eye(3 * n - 3)
+    try:
+        L = np.linalg.cholesky(S)
+    except np.linalg.LinAlgError as err:
+        raise FilterHealthError("a track's innovation covariance is not positive definite"
+                                ) from err
+    y = np.linalg.solve(L, r2[..., None])[..., 0]
+    nis = np.einsum("gi,gi->g", y, y)
+    if gate_p is not None:
+        ok[tri] = nis <= _chi2_ppf(gate_p, 3 * n - 3)
+    out_H[tri], out_r[tri], out_nis[tri] = H, r2, nis
+    out_info[tri] = np.swapaxes(Hf, 1, 2) @ Hf  # the pixels' information on f, clones fixed
+    return out_H, out_r, f_all_at(f, tri, g0), ok, out_nis, out_info
+
+
+def f_all_at(f, rows, g0):
+    """(g0, 3): f (g, 3) at ``rows``, NaN elsewhere."""
+    out = np.full((g0, 3), np.nan)
+    out[rows] = f
+    return out
+
+
+def _update(win: _Window, H, r, t: int) -> None:
+    """``Σ ← Σ - Σ Hᵀ S⁻¹ H Σ``, ``δ = Σ Hᵀ S⁻¹ r`` (S = H Σ Hᵀ + I), by a QR compression of
+    tall H first (``H = Q₁ R``: the same update with R and Q₁ᵀ r)."""
+    if H.shape[0] > H.shape[1]:
+        Q1, Rr = qr(H, mode="economic")
+        H, r = Rr, Q1.T @ r
+    HS = H @ win.Sigma
+    S = HS @ H.T + np.eye(len(r))
+    try:
+        L = cholesky(S, lower=True, check_finite=False)
+    except LinAlgError as err:
+        raise FilterHealthError(f"step {t}: the innovation covariance of the window update "
+                                f"({len(r)}x{len(r)}) is not positive definite") from err
+    Bt = solve_triangular(L, HS, lower=True, check_finite=False).T  # Σ Hᵀ L⁻ᵀ
+    delta = Bt @ solve_triangular(L, r, lower=True, check_finite=False)
+    if not np.isfinite(delta).all():
+        raise FilterHealthError(f"step {t}: the state correction is not finite")
+    win.Sigma -= Bt @ Bt.T
+    win.Sigma = 0.5 * (win.Sigma + win.Sigma.T)
+    win.retract(delta)
+
+
+def run_msckf(ds, config: SlamConfig | None = None, window: int = DEFAULT_WINDOW,
+              progress=None, T0=None) -> SlamResult:
+    """Run the invariant MSCKF over a whole Dataset (noise levels, prior and gate from
+    ``config``: the gate's χ²₄ probability is applied to each track's 3n - 3 projected
+    rows). The map holds each track's last multi-view triangulation, its covariance the
+    inverse of the pixels' information (clones held fixed)."""
+    config = config or SlamConfig()
+    if not (isinstance(window, int | np.integer) and window >= 2):
+        from ..errors import InputError
+        raise InputError(f"run_msckf: window must be a whole number of clones >= 2, got "
+                         f"{window!r}")
+    with threadpool_limits(limits=config.blas_threads or None, user_api="blas"):
+        return _run(ds, config, int(window), progress, T0)
+
+
+def _run(ds, config, window, progress, T0) -> SlamResult:
+    twists, tau = check_motion(ds.twists, ds.tau)
+    Ws = step_noises(ds, config, tau)
+    V = config.sigma_px**2 * np.eye(4)
+    gate_p = None if config.gate is None else float(stats.chi2.cdf(config.gate, 4))
+    if T0 is None:
+        T0 = ds.gt_poses[0] if ds.gt_poses is not None else np.eye(4)
+    win = _Window(T0, config.prior_std)
+    T, M = ds.n_steps, ds.n_landmarks
+    poses, covs = np.empty((T, 4, 4)), np.empty((T, 6, 6))
+    landmarks, lm_covs = np.full((M, 3), np.nan), np.zeros((M, 3, 3))
+    tracks: dict[int, list] = {}
+    counts = dict(observations=0, accepted=0, rejected_gate=0, rejected_geometry=0,
+                  initialized=0, marginalized=0, reinitialized=0, tracks_used=0)
+    nis_all, sizes = [], np.empty(T, dtype=np.intp)
+    update_time = np.zeros(T)
+    steps = range(T) if progress is None else progress(range(T))
+    start = time.perf_counter()
+    prev = np.zeros(0, dtype=int)
+    for t in steps:
+        if t > 0:
+            win.propagate(twists[t - 1], tau[t - 1], Ws[t - 1])
+        win.clone(t)
+        ids, z = ds.observations_at(t)
+        counts["observations"] += len(ids)
+        for i, zz in zip(ids.tolist(), z, strict=True):
+            tracks.setdefault(i, []).append((t, zz))
+        ended = np.setdiff1d(prev, ids)
+        oldest = win.steps[0] if len(win.steps) > window else None
+        use = [int(i) for i in ended]
+        if oldest is not None:
+            use += [i for i, obs in tracks.items() if obs[0][0] == oldest and i not in ended]
+        t0 = time.perf_counter()
+        rows, res = [], []
+        by_length: dict[int, list] = {}
+        for i in use:
+            obs = tracks.pop(i, [])
+            if len(obs) < 2:
+                counts["rejected_geometry"] += len(obs)
+            else:
+                by_length.setdefault(len(obs), []).append((i, obs))
+        for n, group in by_length.items():
+            ids_g = np.array([i for i, _ in group])
+            st_g = np.array([[s for s, _ in obs] for _, obs in group])
+            z_g = np.array([[zz for _, zz in obs] for _, obs in group])
+            H, r, f, ok, nis, info = _tracks_rows(win, ds, st_g, z_g, V, gate_p,
+                                                   config.limits.min_depth)
+            tri = np.isfinite(f).all(axis=1)
+            counts["rejected_geometry"] += n * int((~ok & ~tri).sum())
+            counts["rejected_gate"] += n * int((~ok & tri).sum())
+            counts["accepted"] += n * int(ok.sum())
+            counts["tracks_used"] += int(ok.sum())
+            if ok.any():
+                rows.append(H[ok].reshape(-1, H.shape[2]))
+                res.append(r[ok].reshape(-1))
+                nis_all.extend((nis[ok] / (3 * n - 3)).tolist())  # per dof: expected 1
+                counts["reinitialized"] += int(np.isfinite(landmarks[ids_g[ok], 0]).sum())
+                landmarks[ids_g[ok]] = f[ok]
+                lm_covs[ids_g[ok]] = np.linalg.inv(info[ok])
+        if rows:
+            _update(win, np.vstack(rows), np.concatenate(res), t)
+            update_time[t] = time.perf_counter() - t0
+        if oldest is not None:
+            win.drop_oldest()
+            counts["marginalized"] += 1
+        d = np.diagonal(win.Sigma)
+        if not (np.isfinite(win.mu).all() and np.isfinite(d).all()) or (d < 0).any():
+            raise FilterHealthError(f"step {t}: the window's state or covariance is not "
+                                    "finite and non-negative")
+        poses[t], covs[t] = win.mu, win.pose_covariance()
+        sizes[t] = win.Sigma.shape[0]
+        prev = ids
+    counts["initialized"] = int(np.isfinite(landmarks[:, 0]).sum())
+    runtime = time.perf_counter() - start
+    counts.update(runtime_s=runtime, update_s=float(update_time.sum()), steps=T,
+                  max_state=int(sizes.max()),
+                  nis_per_dof=float(np.mean(nis_all)) if nis_all else float("nan"))
+    return SlamResult(poses=poses, pose_covs=covs, landmarks=landmarks, landmark_covs=lm_covs,
+                      initialized=np.isfinite(landmarks[:, 0]),
+                      nis=np.zeros(0), reprojection=np.zeros(0), state_size=sizes,
+                      stats=counts, update_time=update_time)
