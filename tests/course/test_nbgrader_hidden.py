@@ -11,7 +11,7 @@ import shutil
 from pathlib import Path
 
 import pytest
-from test_release import needs_nbgrader, nbgrader, paste_solutions
+from test_release import nbgrader, needs_nbgrader, paste_solutions
 
 from vislam_lib.course import nbgrader_source, read_notebook
 
@@ -65,7 +65,8 @@ def test_autograde_runs_the_hidden_tests_of_a_real_lesson(tmp_path):
     res = nbgrader(course, "autograde", LESSON)
     assert res.returncode == 0, res.stdout + res.stderr
     with Gradebook(f"sqlite:///{course / 'gradebook.db'}") as gb:
-        scores = {s: {g.name: g.auto_score for g in gb.find_submission(LESSON, s).notebooks[0].grades
+        scores = {s: {g.name: g.auto_score
+                      for g in gb.find_submission(LESSON, s).notebooks[0].grades
                       if g.name.startswith("test_")}
                   for s in ("stub", "done", "cheat", "not_near_pi")}
     full = {"test_compose_jacobians": 2, "test_inverse_jacobian": 1, "test_point_jacobian": 2,
