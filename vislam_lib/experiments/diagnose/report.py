@@ -35,7 +35,8 @@ What :func:`diagnose` measures (each a :class:`Quantity` with its 1σ):
   :func:`vislam_lib.data.check_extrinsic`) and the residual rotation ``extrinsic_rotation``.
 
 The verdict (:attr:`Quantity.significant`): ``|x| > 3σ`` (σ the larger of the fit's Jacobian
-and block-bootstrap 1σ: the residuals are correlated in time) **and** ``|x| >`` a practical
+and block-bootstrap 1σ: the residuals are correlated in time; for k components, ``Σ (x/σ)²``
+beyond the same p = 0.0027 of χ²_k) **and** ``|x| >`` a practical
 threshold derived from the file's own noise: the size at which the fault adds more than 1 %
 to the error variance of what it corrupts, ``σ² + δ² > 1.01 σ²``, i.e. ``δ > 0.1 σ``, with δ
 the fault's effect (rms over the drive) and σ the measured noise: of ω for a gyro bias or an ω
@@ -67,7 +68,7 @@ SHIFTS = (-2, -1, 0, 1, 2)
 #: the parameters of the one robust twist fit
 FIT_PARAMETERS = ("gyro_bias", "omega_rotation", "velocity_scale", "time_offset",
                   "extrinsic_rotation")
-_SIGMAS = 3.0  # the statistical test: |x| > 3σ
+_P3 = 0.0027  # the statistical test: p < 0.0027, |x| > 3σ for one component
 #: the practical test: a fault matters when its effect exceeds this fraction of the noise
 #: of what it corrupts (it then adds more than 1 % to that error's variance)
 PRACTICAL = 0.1
@@ -88,14 +89,20 @@ class Quantity:
 
     @classmethod
     def measured(cls, value, sigma, threshold, unit, test=None, zero=0.0) -> Quantity:
-        """Significant when some component has ``|x - zero| > 3σ`` and ``> threshold``."""
+        """Significant when ``χ² = Σ ((x - zero)/σ)²`` over the k components exceeds the 3σ
+        level of χ²_k (p < 0.0027: ``|x| > 3σ`` for one component) and some component is
+        larger than its threshold."""
         x = np.atleast_1d(np.asarray(value, float)) - zero
         s = np.atleast_1d(np.asarray(sigma, float))
         thr = np.broadcast_to(np.atleast_1d(np.asarray(threshold, float)), x.shape)
-        sig = bool(np.any((np.abs(x) > _SIGMAS * s) & (np.abs(x) > thr)))
+        x2 = float(np.sum((x / s) ** 2)) if np.all(s > 0) else float("inf")
+        sig = bool(x2 > chi2.isf(_P3, len(x)) and np.any(np.abs(x) > thr))
+        rel = "" if zero == 0 else f" - {zero:g}"
         return cls(value=_floats(np.asarray(value, float)), sigma=_floats(s),
                    threshold=_floats(thr), significant=sig, unit=unit,
-                   test=test or f"|x{'' if zero == 0 else f' - {zero:g}'}| > 3σ and > threshold")
+                   test=test or (f"|x{rel}| > 3σ and > threshold" if len(x) == 1 else
+                                 f"χ² of (x{rel})/σ = {x2:.1f} > {chi2.isf(_P3, len(x)):.1f} "
+                                 f"(3σ of χ²_{len(x)}) and some |x| > threshold"))
 
 
 def _floats(a) -> list:
@@ -206,8 +213,9 @@ class Diagnosis:
                 verdict = ("stood still: hold" if self.repeated_still else "moved: drop") \
                     if self.repeated_steps else "no repeated frame"
             lines.append(f"{name:<20s} {vals:<44s} {q.unit:<8s} {thr:<22s} {verdict}")
-        lines.append("verdict: significant when |x| > 3σ and |x| > the threshold (the size "
-                     "whose effect is a tenth of the measured noise's)")
+        lines.append("verdict: significant when |x| > 3σ (a vector: its χ² beyond the same "
+                     "p = 0.0027) and |x| > the threshold (the size whose effect is a tenth of "
+                     "the measured noise's)")
         lines += [f"note: {n}" for n in self.notes]
         return lines
 
