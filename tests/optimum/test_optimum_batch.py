@@ -140,3 +140,16 @@ def test_dead_reckoning_start_and_bad_input(drive):
     zero = dataclasses.replace(SlamConfig(), sigma_v=0.0, sigma_w=0.0)
     with pytest.raises(FilterHealthError, match="step 0 -> 1: the noise covariance is not"):
         batch_optimum(short, zero, init="dead-reckoning")
+
+
+def test_a_failed_smoother_start_falls_back_to_dead_reckoning(monkeypatch):
+    import vislam_lib.optimum.batch as batch_module
+
+    def broken(*args, **kwargs):
+        raise FilterHealthError("smoother, step 3: Indeterminate linear system")
+
+    monkeypatch.setattr(batch_module, "fixed_lag_smoother", broken)
+    ds = simulate(n_steps=30, seed=6)
+    res = batch_optimum(ds, covariances=False)
+    assert res.stats["init"] == "dead-reckoning (smoother, step 3: Indeterminate linear system)"
+    assert 0.5 < res.stats["cost_ratio"] < 2

@@ -239,7 +239,7 @@ def _optimum_figures(res, mode) -> dict:
                if len(res.reprojection) else float("nan"))
     if mode == "batch":
         out.update(iterations=s["iterations"], cost_ratio=s["cost_ratio"],
-                   marginals_s=s["covariance_s"])
+                   marginals_s=s["covariance_s"], init=s["init"])
     else:
         out.update(lag_s=s["lag_s"])
     return out

@@ -12,7 +12,9 @@ Jacobian, so they never come back (20 such factors held 99.9 % of the final cost
 default
 (``init="smoother"``) it starts from a fixed-lag smoother's pass over the drive
 (:func:`~.smoother.fixed_lag_smoother`, lag ``init_lag`` s): the standard incremental
-initialization, after which LM converges in a few iterations.
+initialization, after which LM converges in a few iterations. Where the smoother itself
+breaks down (GTSAM's incremental smoother met an indeterminate system on the real 03 at step
+124), LM starts from dead reckoning instead, and ``stats["init"]`` says so and why.
 """
 
 from __future__ import annotations
@@ -84,8 +86,11 @@ def batch_optimum(ds, config: SlamConfig | None = None, *, T0=None, init: str = 
     start = time.perf_counter()
     guess = lm0 = None
     if init == "smoother":
-        first = fixed_lag_smoother(ds, config, lag=init_lag, T0=T0, covariances=False)
-        guess, lm0 = first.smoothed_poses, first.landmarks
+        try:
+            first = fixed_lag_smoother(ds, config, lag=init_lag, T0=T0, covariances=False)
+            guess, lm0 = first.smoothed_poses, first.landmarks
+        except FilterHealthError as err:
+            init = f"dead-reckoning ({err})"
     init_s = time.perf_counter() - start
     graph, values, builder = build_batch_graph(ds, config, guess, T0)
     T, known = ds.n_steps, builder.known
