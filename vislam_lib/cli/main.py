@@ -302,14 +302,15 @@ def _add_check(sub) -> None:
 
 
 def _cmd_check(args) -> int:
-    from ..data import EXTRINSIC_CANDIDATES, check_extrinsic, load
+    from ..data import EXTRINSIC_READINGS, check_extrinsic, load
     from .outputs import strict_json
 
     ds = load(args.file, extrinsic="raw", quiet=True)
     res = check_extrinsic(ds)
     undefined = [k for k, v in res["medians"].items() if not math.isfinite(v)]
     if args.json:
-        out = dict(res, file=str(args.file), description=EXTRINSIC_CANDIDATES)
+        out = dict(res, file=str(args.file), description={
+            k: EXTRINSIC_READINGS[k] for k in res["medians"]})
         if undefined:
             out["medians"] = {k: None if k in undefined else v for k, v in res["medians"].items()}
             out["medians_reason"] = _medians_reason(res, undefined)
@@ -319,7 +320,7 @@ def _cmd_check(args) -> int:
     print(f"frame-to-frame stereo reprojection error with the IMU twist "
           f"(median over {res['n_pairs']} pairs):")
     for name in res["medians"]:
-        what = EXTRINSIC_CANDIDATES[name]
+        what = EXTRINSIC_READINGS[name]
         mark = "   <- chosen" if name == res["choice"] else ""
         med = res["medians"][name]
         shown = f"{med:8.2f}" if math.isfinite(med) else f"{'n/a':>8s}"

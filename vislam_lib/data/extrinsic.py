@@ -25,6 +25,7 @@ __all__ = [
     "NPZ_READINGS",
     "NPY_READINGS",
     "EXTRINSIC_CANDIDATES",
+    "EXTRINSIC_READINGS",
     "CHECK_LIMITS",
     "extrinsic_candidates",
     "frame_to_frame_pairs",
@@ -44,9 +45,14 @@ EXTRINSIC_CANDIDATES = {
     "raw": "imu_T_cam as stored",
     "flip": "diag(1,-1,-1,1) @ imu_T_cam (IMU-side flip)",
     "flip_camera": "imu_T_cam @ diag(1,-1,-1,1) (camera-side flip)",
+}
+"""The readings of an .npz file's extrinsic (:data:`NPZ_READINGS`)."""
+EXTRINSIC_READINGS = {
+    **EXTRINSIC_CANDIDATES,
     "optical": "imu_T_cam @ optical_T_camera⁻¹ (the camera frame x forward, y left, z up "
                "turned into the optical frame)",
 }
+"""Every reading, the newest year's "optical" included."""
 NPZ_READINGS = ("raw", "flip", "flip_camera")
 NPY_READINGS = ("raw", "optical")
 

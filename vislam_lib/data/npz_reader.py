@@ -41,7 +41,7 @@ import numpy as np
 from ..core.lie import LieShapeError, as_poses, inv_se3
 from .dataset import Dataset
 from .errors import DataError, DataFileNotFound, fail
-from .extrinsic import EXTRINSIC_CANDIDATES, check_extrinsic, extrinsic_candidates
+from .extrinsic import EXTRINSIC_READINGS, check_extrinsic, extrinsic_candidates
 from .npz_features import dense_to_sparse
 
 __all__ = ["load", "extrinsic_note", "CORRUPT_ZIP"]
@@ -61,9 +61,9 @@ def load(path, extrinsic: str = "auto", *, quiet: bool = False, name: str | None
     naming the file, the key, what was expected and what was found; object arrays are refused
     (``allow_pickle=False``). A path ending in ``.npy`` is read as the newest course year's
     format (:func:`vislam_lib.data.npy_pickle.load_npy`, without running pickled code)."""
-    if extrinsic not in ("auto", *EXTRINSIC_CANDIDATES):
+    if extrinsic not in ("auto", *EXTRINSIC_READINGS):
         raise ValueError(f"load: extrinsic must be 'auto' or one of "
-                         f"{list(EXTRINSIC_CANDIDATES)}, got {extrinsic!r}")
+                         f"{list(EXTRINSIC_READINGS)}, got {extrinsic!r}")
     if isinstance(path, str) and not path.strip():
         raise DataError(f"the path is empty ({path!r}): expected the path of a course .npz "
                         "data file")
@@ -378,12 +378,12 @@ def _apply_extrinsic(ds: Dataset, path, extrinsic, quiet) -> Dataset:
         choice = result["choice"]
         if not quiet:
             print(f"vislam: {path.name}: extrinsic '{choice}' = "
-                  f"{EXTRINSIC_CANDIDATES[choice]}; {_medians_text(result)}",
+                  f"{EXTRINSIC_READINGS[choice]}; {_medians_text(result)}",
                   file=sys.stderr)
     else:
         result = {"choice": extrinsic, "forced": True}
         choice = extrinsic
-    ds.imu_T_cam = extrinsic_candidates(stored, EXTRINSIC_CANDIDATES)[choice]
+    ds.imu_T_cam = extrinsic_candidates(stored, EXTRINSIC_READINGS)[choice]
     ds.meta = dict(meta, extrinsic_check=result)
     return ds
 
@@ -394,10 +394,10 @@ def extrinsic_note(path, ds: Dataset) -> str:
     the extrinsic was forced (``load`` prints nothing then)."""
     result = ds.meta.get("extrinsic_check", {})
     choice = result.get("choice", "raw")
-    if result.get("forced") or choice not in EXTRINSIC_CANDIDATES:
+    if result.get("forced") or choice not in EXTRINSIC_READINGS:
         return ""
     return (f"vislam: {Path(path).name}: extrinsic '{choice}' = "
-            f"{EXTRINSIC_CANDIDATES[choice]}; {_medians_text(result)}")
+            f"{EXTRINSIC_READINGS[choice]}; {_medians_text(result)}")
 
 
 def _medians_text(result) -> str:
