@@ -127,6 +127,7 @@ def test_batch_beats_the_filter_and_knows_its_error(drive):
     a_batch, a_ekf = ate(res.poses, drive.gt_poses).rmse, ate(ekf.poses, drive.gt_poses).rmse
     assert a_batch < 0.5 * a_ekf, (a_batch, a_ekf)  # measured: 0.117 m against 0.386 m
     assert 0.8 < res.stats["cost_ratio"] < 1.2  # residuals as large as the noise says
+    assert res.stats["behind_camera"] == 0 and res.stats["covariance_note"] is None
     mean_nees = np.mean(nees(res.poses[1:], res.pose_covs[1:], drive.gt_poses[1:]))
     assert 2 < mean_nees < 15, mean_nees  # one run, correlated in time: a loose band
     assert res.initialized.sum() == res.stats["initialized"] > 0

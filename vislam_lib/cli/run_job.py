@@ -239,7 +239,8 @@ def _optimum_figures(res, mode) -> dict:
                if len(res.reprojection) else float("nan"))
     if mode == "batch":
         out.update(iterations=s["iterations"], cost_ratio=s["cost_ratio"],
-                   marginals_s=s["covariance_s"], init=s["init"])
+                   marginals_s=s["covariance_s"], init=s["init"],
+                   behind_camera=s["behind_camera"])
     else:
         out.update(lag_s=s["lag_s"])
     return out

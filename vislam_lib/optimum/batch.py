@@ -27,7 +27,7 @@ import numpy as np
 from ..core.errors import FilterHealthError, InputError
 from ..core.predict import dead_reckoning
 from ..core.slam import SlamConfig, SlamResult
-from .graph import DriveGraph, L, X, reprojection_errors, to_our_cov
+from .graph import DriveGraph, L, X, camera_points, reprojection_errors, to_our_cov
 from .smoother import fixed_lag_smoother, gtsam_message
 
 __all__ = ["INITS", "batch_optimum", "build_batch_graph", "read_estimate", "pose_marginals"]
@@ -79,7 +79,9 @@ def batch_optimum(ds, config: SlamConfig | None = None, *, T0=None, init: str = 
     used observation), and in ``stats``: iterations, initial and final error (``½ Σ |r|²``
     of the whitened residuals), ``cost_ratio`` (``2·error / (residuals - unknowns)``, near
     1 when the residuals are as large as the noise says), runtime_s (initialization
-    included), init_s and covariance_s."""
+    included), init_s, covariance_s, covariance_note (why there are none, if the marginals
+    failed) and behind_camera (used observations whose landmark ends behind the camera:
+    GTSAM's stereo factor gives those a constant error and no gradient)."""
     if init not in INITS:
         raise InputError(f"batch_optimum: init must be one of {', '.join(INITS)}, got {init!r}")
     config = config or SlamConfig()
@@ -111,8 +113,14 @@ def batch_optimum(ds, config: SlamConfig | None = None, *, T0=None, init: str = 
     runtime = time.perf_counter() - start
     poses, landmarks = read_estimate(result, T, known)
     t0 = time.perf_counter()
-    pose_covs = pose_marginals(graph, result, T) if covariances else np.full((T, 6, 6), np.nan)
+    pose_covs, cov_note = np.full((T, 6, 6), np.nan), None
+    if covariances:
+        try:
+            pose_covs = pose_marginals(graph, result, T)
+        except RuntimeError as err:  # e.g. a landmark left behind a camera: no information
+            cov_note = f"no pose covariances: {gtsam_message(err)}"
     cov_s = time.perf_counter() - t0
+    _, p_cam = camera_points(ds, poses, landmarks, known)
     n_stereo, n_lm = graph.size() - T, int(known.sum())
     dof = 3 * n_stereo - 3 * n_lm  # 6T pose unknowns against 6T prior and between rows
     stats = dict(observations=ds.n_observations, accepted=n_stereo, rejected_gate=0,
@@ -120,7 +128,8 @@ def batch_optimum(ds, config: SlamConfig | None = None, *, T0=None, init: str = 
                  marginalized=0, reinitialized=0, iterations=int(optimizer.iterations()),
                  initial_error=float(initial_error), final_error=float(final_error),
                  cost_ratio=float(2 * final_error / dof) if dof > 0 else float("nan"),
-                 runtime_s=runtime, init=init, init_s=init_s, covariance_s=cov_s, steps=T,
+                 runtime_s=runtime, init=init, init_s=init_s, covariance_s=cov_s,
+                 covariance_note=cov_note, behind_camera=int((p_cam[:, 2] <= 0).sum()), steps=T,
                  max_state=6 * T + 3 * n_lm)
     entered = np.bincount(builder.first_seen[known], minlength=T)
     return SlamResult(

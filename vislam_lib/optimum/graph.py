@@ -33,7 +33,8 @@ from ..core.predict import check_motion
 from ..core.slam import SlamConfig, step_noises
 
 __all__ = ["X", "L", "PERM", "to_gtsam_cov", "to_our_cov", "stereo_noise_sigmas",
-           "StepFactors", "DriveGraph", "reprojection_errors"]
+           "StepFactors", "DriveGraph", "camera_points",
+           "reprojection_errors"]
 
 X = gtsam.symbol_shorthand.X
 L = gtsam.symbol_shorthand.L
@@ -138,12 +139,17 @@ class DriveGraph:
         return StepFactors(g, v, keys, int(use.sum()))
 
 
-def reprojection_errors(ds, poses, landmarks, known) -> np.ndarray:
-    """Pixel error norm ``|z - K_s π(oTi X_t⁻¹ m̲)|`` of every observation of a landmark in
-    ``known`` (all four pixels), in observation order."""
+def camera_points(ds, poses, landmarks, known) -> tuple[np.ndarray, np.ndarray]:
+    """The observation rows (bool, (n,)) of the landmarks in ``known`` and each one's point
+    ``oTi X_t⁻¹ m̲`` in the left optical frame, (k, 3)."""
     rows = known[ds.obs_landmark]
     t, j = ds.obs_step[rows], ds.obs_landmark[rows]
     c_T_w = ds.cam_T_imu @ inv_se3(poses)  # (T, 4, 4) world -> left optical
-    m = landmarks[j]
-    p_cam = np.einsum("kij,kj->ki", c_T_w[t, :3, :3], m) + c_T_w[t, :3, 3]
+    return rows, np.einsum("kij,kj->ki", c_T_w[t, :3, :3], landmarks[j]) + c_T_w[t, :3, 3]
+
+
+def reprojection_errors(ds, poses, landmarks, known) -> np.ndarray:
+    """Pixel error norm ``|z - K_s π(oTi X_t⁻¹ m̲)|`` of every observation of a landmark in
+    ``known`` (all four pixels), in observation order."""
+    rows, p_cam = camera_points(ds, poses, landmarks, known)
     return np.linalg.norm(ds.obs_z[rows] - pixels(ds.K_s, p_cam), axis=1)
