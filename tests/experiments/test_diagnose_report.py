@@ -75,6 +75,30 @@ def test_each_fault_alone_is_found_and_nothing_else(fault):
     assert set(d.significant()) == set(truth), d.significant()
 
 
+def test_a_residual_extrinsic_rotation_is_found():
+    """The stored extrinsic rotated on the IMU side by exp(e^): the camera's motion is rotated
+    from the velocities' by e, found as the model's R_e = exp(-e^) (pitch and yaw)."""
+    from vislam_lib.core.lie import exp_so3, make_pose
+
+    ds = _drive()
+    e = np.array([0.0, 0.02, -0.03])
+    ds.imu_T_cam = make_pose(exp_so3(e), np.zeros(3)) @ ds.imu_T_cam
+    d = diagnose(ds)
+    _check_found(d, {"extrinsic_rotation": -e[1:]})
+    assert d.significant() == ["extrinsic_rotation"]
+
+
+def test_a_flipped_extrinsic_is_read_flipped_and_leaves_nothing(tmp_path):
+    """Faults(flip_extrinsic) as the real 03 stores it: the loader's check reads it flipped,
+    and the diagnosis then finds nothing left."""
+    from vislam_lib.data import load, save
+
+    path = save(tmp_path / "flip.npz", sim.simulate(n_steps=N_STEPS, seed=11,
+                                                    flip_extrinsic=True, **NOISE))
+    d = diagnose(load(path, quiet=True))
+    assert d.extrinsic["choice"] == "flip" and d.significant() == []
+
+
 def test_all_faults_together_are_found(faulty):
     _, d = faulty
     _check_found(d, ALL_TRUTH)
