@@ -4,9 +4,10 @@
 
 Part 1, accuracy: on ``--seeds`` default drives (``vislam simulate --seed N``: σ_px 1,
 σ_v 0.3 m/s, σ_ω 0.05 rad/s), every estimator with the true noise levels: the standard EKF,
-each with and without the second-order observation terms (``SlamConfig(second_order=True)``;
-the invariant one with them is ``vislam run``'s default), and the batch optimum (GTSAM Levenberg–Marquardt); ATE (m,
-SE(3)-aligned) per seed, its ratio to the batch (mean and worst) and the run times.
+each with and without the second-order observation terms (``SlamConfig(second_order=True)``),
+the invariant MSCKF (``vislam run``'s default), and the batch optimum (GTSAM
+Levenberg–Marquardt); ATE (m, SE(3)-aligned) per seed, its ratio to the batch (mean and
+worst) and the CPU times.
 Part 2, consistency: ``--mc`` Monte Carlo runs of ``--mc-steps`` steps per filter, from an
 initial pose drawn from the filter's prior: the ANEES of the 6-dof pose error against the
 95 % band of χ²₆ averaged over the runs.
@@ -21,7 +22,7 @@ import time
 import numpy as np
 
 from vislam_lib.core.metrics import ate, nees_band
-from vislam_lib.core.slam import SlamConfig, run_slam
+from vislam_lib.core.slam import SlamConfig, run_msckf, run_slam
 from vislam_lib.data.sim import simulate
 from vislam_lib.experiments.montecarlo import run_monte_carlo
 from vislam_lib.experiments.slam_nees import slam_nees_run
@@ -31,7 +32,16 @@ FILTERS = {
     "standard + 2nd order": dict(second_order=True),
     "invariant EKF": dict(invariant=True),
     "invariant + 2nd order": dict(invariant=True, second_order=True),
+    "invariant MSCKF": dict(msckf=True),
 }
+
+
+def run_filter(ds, kw):
+    """One filter on one drive with the true noise levels (σ_px 1)."""
+    kw = dict(kw)
+    if kw.pop("msckf", False):
+        return run_msckf(ds, SlamConfig(sigma_px=1.0))
+    return run_slam(ds, SlamConfig(sigma_px=1.0, **kw))
 
 
 def accuracy(seeds, steps):
@@ -42,20 +52,20 @@ def accuracy(seeds, steps):
     for seed in seeds:
         ds = simulate(n_steps=steps, seed=seed)
         for name, kw in FILTERS.items():
-            t = time.perf_counter()
-            r = run_slam(ds, SlamConfig(sigma_px=1.0, **kw))
-            times[name].append(time.perf_counter() - t)
+            t = time.process_time()
+            r = run_filter(ds, kw)
+            times[name].append(time.process_time() - t)
             rows[name].append(ate(r.poses, ds.gt_poses).rmse)
-        t = time.perf_counter()
+        t = time.process_time()
         r = batch_optimum(ds, SlamConfig(sigma_px=1.0))
-        times["batch optimum"].append(time.perf_counter() - t)
+        times["batch optimum"].append(time.process_time() - t)
         rows["batch optimum"].append(ate(r.poses, ds.gt_poses).rmse)
         print(f"seed {seed}: " + ", ".join(f"{n} {v[-1]:.3f} m" for n, v in rows.items()),
               flush=True)
     b = np.array(rows["batch optimum"])
     print(f"\nATE over {len(seeds)} seeds x {steps} steps (m); ratio = ATE / batch ATE")
     print(f"{'estimator':24s} {'mean ATE':>9s} {'mean ratio':>11s} {'worst ratio':>12s} "
-          f"{'time/run':>9s}")
+          f"{'CPU s/run':>9s}")
     for name, v in rows.items():
         ratio = np.array(v) / b
         print(f"{name:24s} {np.mean(v):9.3f} {ratio.mean():11.2f} {ratio.max():12.2f} "

@@ -18,11 +18,15 @@
    its state has all 3006 dimensions from the first step).
 5. Peak memory: the process's peak RSS after each part, and the filter's own peak allocation
    (tracemalloc, the dataset excluded) on one run.
+6. ``vislam run``'s estimators on the real 03 and the long set: the default invariant MSCKF
+   (targets: real 03 <= 3 s, long <= 15 s), the joint EKF, the fixed-lag smoother (1 s lag)
+   and the batch optimum, wall times.
 
 Usage (from the project root; the default path is ``../shared/data/03.npz``)::
 
     python benchmarks/slam.py [PATH/03.npz] [--json out.json] [--dense-steps 200]
                               [--sample 100] [--skip-real] [--skip-long] [--skip-dense]
+                              [--skip-estimators]
 
 Timings depend on the machine and its load: run it on a quiet machine for figures to quote.
 """
@@ -48,7 +52,7 @@ from vislam_lib.experiments.update_cost import syrk_seconds, update_cost
 
 ROOT = Path(__file__).resolve().parents[1]
 DEFAULT_03 = ROOT.parent / "shared" / "data" / "03.npz"
-TARGETS = {"real_03": 10.0, "long": 30.0}
+TARGETS = {"real_03": 10.0, "long": 30.0, "msckf_real_03": 3.0, "msckf_long": 15.0}
 
 
 def peak_rss_mb() -> float:
@@ -184,6 +188,23 @@ def dense_speedup(long_ds, dense_steps: int, first: int = 200, landmarks: int = 
     return out
 
 
+def estimator_times(ds, cfg, target: float) -> dict:
+    """Wall times (s) of the default MSCKF (with its target), the joint EKF, the fixed-lag
+    smoother (1 s lag) and the batch optimum on one dataset (the last two with GTSAM)."""
+    from vislam_lib.optimum import batch_optimum, fixed_lag_smoother
+
+    out = {}
+    for name, fn in [("msckf", lambda: slam.run_msckf(ds, cfg)),
+                     ("joint EKF", lambda: slam.run_slam(ds, cfg)),
+                     ("smoother (1 s lag)", lambda: fixed_lag_smoother(ds, cfg, lag=1.0)),
+                     ("batch", lambda: batch_optimum(ds, cfg))]:
+        t = time.perf_counter()
+        fn()
+        out[name] = time.perf_counter() - t
+    out["msckf within target"] = bool(out["msckf"] <= target)
+    return out
+
+
 def _print_run(r: dict) -> None:
     s = r["syrk"]
     target = ""
@@ -218,6 +239,8 @@ def main(argv=None) -> int:
     ap.add_argument("--skip-real", action="store_true")
     ap.add_argument("--skip-long", action="store_true")
     ap.add_argument("--skip-dense", action="store_true")
+    ap.add_argument("--skip-estimators", action="store_true",
+                    help="skip part 6 (the MSCKF, the smoother and the batch optimum)")
     args = ap.parse_args(argv)
 
     blas = [{k: i.get(k) for k in ("internal_api", "num_threads", "version")}
@@ -282,6 +305,21 @@ def main(argv=None) -> int:
               f"poses {d['max_pose_diff']:.1e}, pose covariances {d['max_pose_cov_diff']:.1e}, "
               f"landmarks {d['max_landmark_diff']:.1e})")
         print(f"  peak RSS of the process so far: {d['peak_rss_mb']:.0f} MB")
+
+    if not args.skip_estimators:
+        print("\n6. vislam run's estimators on the same data: the default invariant MSCKF "
+              f"(targets: real 03 <= {TARGETS['msckf_real_03']:.0f} s, long <= "
+              f"{TARGETS['msckf_long']:.0f} s), the fixed-lag smoother and the batch optimum")
+        sets = []
+        if traced_ds is not None and traced_ds.name == Path(args.real).stem:
+            sets.append(("real 03", traced_ds, traced_cfg, TARGETS["msckf_real_03"]))
+        if long_ds is not None:
+            sets.append(("long", long_ds, slam.SlamConfig(), TARGETS["msckf_long"]))
+        report["estimators"] = {name: estimator_times(ds, cfg, target)
+                                for name, ds, cfg, target in sets}
+        for name, times in report["estimators"].items():
+            print(f"  {name}: " + ", ".join(f"{k} {v:.2f} s" if isinstance(v, float) else
+                                            f"{k} {v}" for k, v in times.items()))
 
     print("\n5. memory")
     if traced_ds is not None:

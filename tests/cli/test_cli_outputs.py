@@ -152,6 +152,7 @@ def no_computation(monkeypatch):
         raise AssertionError("the computation started")
 
     monkeypatch.setattr(run_job, "run_slam", started)
+    monkeypatch.setattr(run_job, "run_msckf", started)
     monkeypatch.setattr(run_job, "dead_reckoning", started)
 
 
@@ -202,6 +203,7 @@ def test_a_failed_run_leaves_no_new_folder(tmp_path, small_file, monkeypatch):
         raise KeyboardInterrupt
 
     monkeypatch.setattr(run_job, "run_slam", interrupt)
+    monkeypatch.setattr(run_job, "run_msckf", interrupt)
     out = tmp_path / "new" / "deeper"
     code, _, err = call(["run", small_file, "--out", out, "--no-progress", "--extrinsic", "raw"])
     assert code == 130 and "interrupted" in one_line(err)
@@ -270,11 +272,11 @@ def test_strict_json_nulls_undefined_figures_with_a_reason():
 
 
 def test_undefined_summary_figures_are_null_with_a_reason(tmp_path, small_ds):
-    """A run whose gate accepts nothing: mean NIS and reprojection are undefined."""
+    """A joint-EKF run whose gate accepts nothing: mean NIS and reprojection are undefined."""
     from vislam_lib.core.slam import SlamConfig
 
     summary = run_job.run(small_ds, "slam", tmp_path, config=SlamConfig(gate=1e-30),
-                          figure=False)
+                          figure=False, filter="ekf")
     assert summary["mean_nis"] is None
     assert summary["mean_nis_reason"] == "no observation was accepted"
     assert summary["median_reprojection_px"] is None

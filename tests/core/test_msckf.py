@@ -87,8 +87,17 @@ def test_null_space_update_equals_point_in_state_with_flat_prior():
     class Data:
         K_s, cam_T_imu = K_S, CAM_T_IMU
     Data.K, Data.b = K, B
-    H, r, fhat, ok, _, _ = _tracks_rows(win, Data, np.arange(n)[None], z[None], V, None, 1.0)
+    mask = np.ones((1, n), dtype=bool)
+    H, r, fhat, ok, nis, _ = _tracks_rows(win, Data, np.arange(n)[None], z[None], mask, V,
+                                          None, 1.0)
     assert ok[0]
+    # padded with 3 absent sightings (naming clone 0): the same Hᵀ H, Hᵀ r and NIS
+    Hp_, rp_, fp_, okp, nisp, _ = _tracks_rows(
+        win, Data, np.r_[np.arange(n), 0, 0, 0][None], np.r_[z, np.zeros((3, 4))][None],
+        np.r_[mask[0], False, False, False][None], V, None, 1.0)
+    assert okp[0] and np.allclose(fp_, fhat) and np.isclose(nisp[0], nis[0])
+    assert np.allclose(Hp_[0].T @ Hp_[0], H[0].T @ H[0], atol=1e-9)
+    assert np.allclose(Hp_[0].T @ rp_[0], H[0].T @ r[0], atol=1e-9)
     S0, mu0, clones0 = win.Sigma.copy(), win.mu.copy(), win.clones.copy()
     # textbook: x = [ξ, δf], whitened full rows (uL, uR, v̄ with v̄'s variance 1/2)
     zp, Hp, Hf, _ = track_jacobians(K_S, CAM_T_IMU, win.clones, fhat[0])

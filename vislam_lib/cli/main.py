@@ -21,6 +21,7 @@ import math
 import sys
 from pathlib import Path
 
+from ..core.slam.msckf import DEFAULT_WINDOW
 from .diagnose_command import add_diagnose, add_model_argument, choose_model
 
 __all__ = ["main", "build_parser", "rpe_name", "EXIT_CODES"]
@@ -118,12 +119,16 @@ def _add_run(sub) -> None:
     p.add_argument("--max-age", type=_whole(0), default=5,
                    help="steps without a sighting before a landmark is marginalized (default 5)")
     p.add_argument("--keep-all", action="store_true", help="never marginalize (teaching form)")
-    p.add_argument("--filter", choices=["invariant", "standard"], default="invariant",
-                   help="the joint EKF's error model: right-invariant (default) or the "
-                        "report's standard one (lessons 04-05, 07)")
+    p.add_argument("--filter", choices=["msckf", "invariant", "standard"], default="msckf",
+                   help="--mode slam's filter: the invariant MSCKF (default: a window of pose "
+                        "clones, each track used once from all its sightings; lesson 07), or "
+                        "the joint EKF with landmarks in the state, right-invariant or the "
+                        "report's standard one (lessons 04-05)")
+    p.add_argument("--window", type=_whole(2), default=DEFAULT_WINDOW,
+                   help=f"the MSCKF's pose clones (default {DEFAULT_WINDOW})")
     p.add_argument("--first-order", action="store_true",
-                   help="leave out the second-order observation terms (on by default: "
-                        "lesson 07)")
+                   help="the joint EKF without its second-order observation terms (the "
+                        "filter of lessons 04-05)")
     p.add_argument("--lag", type=_positive, default=None,
                    help="--mode smoother: the window in seconds (default 1)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -155,7 +160,7 @@ def _cmd_run(args) -> int:
                             "(pass --sigma-px, e.g. --sigma-px 1)")
     config = SlamConfig(sigma_px=sigma_px, sigma_v=args.sigma_v, sigma_w=args.sigma_w,
                         max_age=None if args.keep_all else args.max_age,
-                        invariant=args.filter == "invariant",
+                        invariant=args.filter != "standard",
                         second_order=not args.first_order)
     note = extrinsic_note(source, ds) if args.extrinsic == "auto" else ""
     ds, config, model, model_lines = choose_model(args, ds, config, source)
@@ -173,6 +178,7 @@ def _cmd_run(args) -> int:
         progress = partial(tqdm, desc=f"{args.mode} {ds.name}", unit="step", mininterval=0.5)
     summary = run(ds, args.mode, args.out, config=config, poses=args.poses, progress=progress,
                   command=["vislam", *args.argv], source=source, on_ready=ready, lag=args.lag,
+                  filter="msckf" if args.filter == "msckf" else "ekf", window=args.window,
                   model=model)
     for line in [*model_lines, *report(summary)]:
         print(line)

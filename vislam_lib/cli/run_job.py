@@ -25,7 +25,8 @@ from ..core.errors import FilterHealthError
 from ..core.mapping import map_landmarks
 from ..core.metrics import altitude_ranges, ate, map_rmse, nees, real_data_figures, rpe
 from ..core.predict import dead_reckoning, motion_noise
-from ..core.slam import SlamConfig, default_noise, run_slam
+from ..core.slam import SlamConfig, default_noise, run_msckf, run_slam
+from ..core.slam.msckf import DEFAULT_WINDOW
 from ..data.errors import DataError
 from ..data.trajio import write_kitti, write_tum
 from .outputs import RunOutputs, nulls_for_undefined, strict_json
@@ -33,6 +34,7 @@ from .outputs import RunOutputs, nulls_for_undefined, strict_json
 __all__ = ["MODES", "FIGURES", "GROUND_TRUTH_FILES", "REASONS", "RPE_GAP", "run",
            "check_observations", "report"]
 
+FILTERS = ("msckf", "ekf")
 MODES = ("slam", "mapping", "dead-reckoning", "batch", "smoother")
 FIGURES = {"dead-reckoning": "trajectory.png", "mapping": "map.png", "slam": "slam.png",
            "batch": "batch.png", "smoother": "smoother.png"}
@@ -103,7 +105,8 @@ def _health_hint(ds, config: SlamConfig, sv: float, sw: float) -> str:
 def run(ds, mode: str = "slam", out="out", config: SlamConfig | None = None,
         poses: str = "dead-reckoning", progress=None, figure: bool = True, *,
         command=None, source=None, on_ready=None, lag: float | None = None,
-        model: dict | None = None) -> dict:
+        model: dict | None = None, filter: str = "msckf",
+        window: int = DEFAULT_WINDOW) -> dict:
     """Run ``mode`` on the Dataset ``ds`` and write the results into ``out``. Returns the
     summary (also written as ``summary.json``; an undefined figure is None there, with a
     ``<name>_reason``). ``command`` (the argv) goes into the manifest, ``source`` (the data
@@ -111,7 +114,11 @@ def run(ds, mode: str = "slam", out="out", config: SlamConfig | None = None,
     passed their checks, before the computation. ``lag``: the smoother's window in seconds
     (``--mode smoother`` only; default :data:`DEFAULT_LAG`). ``model``: what the data and
     filter model are (the diagnosis and the corrections applied), recorded as summary.json's
-    ``model``."""
+    ``model``. ``filter`` (``--mode slam``): "msckf" (the invariant MSCKF over ``window``
+    clones, the default), or "ekf" (the joint EKF as ``config`` says: standard or
+    invariant, first or second order)."""
+    if filter not in FILTERS:
+        raise ValueError(f"filter must be one of {', '.join(FILTERS)}, got {filter!r}")
     if mode not in MODES:
         raise ValueError(f"mode must be one of {', '.join(MODES)}, got {mode!r}")
     if lag is not None and mode != "smoother":
@@ -138,7 +145,7 @@ def run(ds, mode: str = "slam", out="out", config: SlamConfig | None = None,
         if on_ready is not None:
             on_ready()
         summary = _compute_and_stage(ds, mode, config, poses, progress, figure, outputs, lag,
-                                     model)
+                                     model, (filter, window))
         outputs.commit()
     except BaseException:
         outputs.abort()
@@ -147,7 +154,7 @@ def run(ds, mode: str = "slam", out="out", config: SlamConfig | None = None,
 
 
 def _compute_and_stage(ds, mode, config, poses, progress, figure, outputs: RunOutputs,
-                       lag=None, model=None) -> dict:
+                       lag=None, model=None, estimator=("msckf", DEFAULT_WINDOW)) -> dict:
     gt = ds.gt_poses
     T0 = gt[0] if gt is not None else np.eye(4)
     sv, sw = default_noise(ds)
@@ -178,16 +185,25 @@ def _compute_and_stage(ds, mode, config, poses, progress, figure, outputs: RunOu
             landmarks, covs = res.landmarks, res.landmark_covs
             summary.update(_optimum_figures(res, mode))
         else:
-            res = run_slam(ds, config, progress=progress, T0=T0)
+            name, window = estimator
+            if name == "msckf":
+                res = run_msckf(ds, config, window=window, progress=progress, T0=T0)
+                summary.update(filter="msckf", window=window,
+                               nis_per_dof=res.stats["nis_per_dof"])
+            else:
+                res = run_slam(ds, config, progress=progress, T0=T0)
+                summary.update(filter="ekf", invariant=config.invariant,
+                               second_order=config.second_order)
             est, est_covs = res.poses, res.pose_covs
             landmarks, covs = res.landmarks, res.landmark_covs
+            figures = real_data_figures(res)
+            if name == "msckf":  # no residual per observation: a track's NIS per dof instead
+                del figures["mean_nis"], figures["median_reprojection_px"]
             summary.update(landmarks=int(res.initialized.sum()), max_state_size=int(res.stats[
                 "max_state"]), observations=res.stats["observations"],
                 observations_accepted=res.stats["accepted"],
                 observations_rejected_gate=res.stats["rejected_gate"],
-                observations_rejected_geometry=res.stats["rejected_geometry"],
-                invariant=config.invariant, second_order=config.second_order,
-                **real_data_figures(res))
+                observations_rejected_geometry=res.stats["rejected_geometry"], **figures)
     except FilterHealthError as err:
         raise FilterHealthError(f"{err}; {_health_hint(ds, config, sv, sw)}") from err
     runtime = time.perf_counter() - start
@@ -299,7 +315,10 @@ def _share(x) -> str:
 
 
 def _filter_name(summary: dict) -> str:
-    """`` (invariant EKF, second order)`` and the like, for a filter run; else empty."""
+    """`` (invariant MSCKF, 25 clones)``, `` (invariant EKF, second order)`` and the like,
+    for a filter run; else empty."""
+    if summary.get("filter") == "msckf":
+        return f" (invariant MSCKF, {summary['window']} clones)"
     if "invariant" not in summary:
         return ""
     kind = "invariant EKF" if summary["invariant"] else "standard EKF"
@@ -372,4 +391,10 @@ def report(summary: dict) -> list[str]:
                      f"{expected:.2f} expected behind the gate (4 without it): the residuals "
                      f"are {'larger' if nis > expected else 'smaller'} than the filter predicts "
                      "(lesson 05).")
+    per_dof = g("nis_per_dof")
+    if per_dof is not None and not has_gt and mode != "dead-reckoning":
+        lines.append(f"mean NIS per degree of freedom {_num(per_dof)} of the accepted feature "
+                     "tracks against 1 expected: the tracks' residuals are "
+                     f"{'larger' if per_dof > 1 else 'smaller'} than the filter predicts "
+                     "(lesson 07).")
     return lines

@@ -56,24 +56,27 @@ def track_jacobians(K_s, cam_T_imu, poses, f):
     return z, H_pose, H_f, q
 
 
-def triangulate_tracks(K_s, cam_T_imu, K, b, poses, z, iterations: int = 5,
+def triangulate_tracks(K_s, cam_T_imu, K, b, poses, z, mask=None, iterations: int = 4,
                        min_depth: float = 1.0):
-    """Gauss–Newton estimates of g points, each from its n stereo sightings z (g, n, 4) at
-    poses (g, n, 4, 4), started from the stereo triangulation of each point's sighting
-    with the largest disparity. Returns ``(f (g, 3), ok (g,))``; not ok where no start
-    triangulates or the point ends within ``min_depth`` of (or behind) a camera."""
+    """Gauss–Newton estimates of g points, each from its stereo sightings z (g, n, 4) at
+    poses (g, n, 4, 4) (``mask`` (g, n): which sightings exist; None: all), started from the
+    stereo triangulation of each point's sighting with the largest disparity. Returns
+    ``(f (g, 3), ok (g,))``; not ok where no start triangulates or the point ends within
+    ``min_depth`` of (or behind) a camera."""
     z = np.asarray(z, dtype=float)
     g = len(z)
-    best = np.argmax(z[..., 0] - z[..., 2], axis=1)
+    mask = np.ones(z.shape[:2], dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
+    best = np.argmax(np.where(mask, z[..., 0] - z[..., 2], -np.inf), axis=1)
     zb, Tb = z[np.arange(g), best], poses[np.arange(g), best]
     p_c, _, ok = triangulate(zb, K, b)
     p_c[~ok] = (0.0, 0.0, 10.0)  # a finite stand-in, never reported (ok stays False)
     imu_T_cam = inv_se3(cam_T_imu)
     s = p_c @ imu_T_cam[:3, :3].T + imu_T_cam[:3, 3]  # IMU frame
     f = np.einsum("gij,gj->gi", Tb[:, :3, :3], s) + Tb[:, :3, 3]
+    w = mask[..., None, None]  # absent sightings weigh nothing
     for _ in range(iterations):
         zp, _, H_f, q = track_jacobians(K_s, cam_T_imu, poses, f)
-        J = H_f.reshape(g, -1, 3)
+        J = (H_f * w).reshape(g, -1, 3)
         JtJ = np.swapaxes(J, 1, 2) @ J + 1e-12 * np.eye(3)
         Jtr = np.einsum("gmi,gm->gi", J, (z - zp).reshape(g, -1))
         step = np.linalg.solve(JtJ, Jtr[..., None])[..., 0]
@@ -81,7 +84,7 @@ def triangulate_tracks(K_s, cam_T_imu, K, b, poses, z, iterations: int = 5,
         if np.abs(step).max() < 1e-9 * max(1.0, np.abs(f).max()):
             break
     q = track_jacobians(K_s, cam_T_imu, poses, f)[3]
-    ok &= (q[..., 2] > min_depth).all(axis=1) & np.isfinite(f).all(axis=1)
+    ok &= ((q[..., 2] > min_depth) | ~mask).all(axis=1) & np.isfinite(f).all(axis=1)
     return f, ok
 
 
@@ -153,14 +156,19 @@ class _Window:
         return A @ self.Sigma[:6, :6] @ A.T
 
 
-def _tracks_rows(win: _Window, ds, steps, z, V, gate_p, min_depth):
-    """The projected, whitened rows of g tracks of n sightings each (steps (g, n), pixels
-    z (g, n, 4)): ``(H (g, 3n-3, N), r (g, 3n-3), f (g, 3), ok (g,), nis (g,), info (g, 3,
-    3))``; ok: the point triangulates and its NIS passes the χ² gate of 3n - 3 degrees of
-    freedom; info ``H_fᵀ H_f`` (whitened) the pixels' information on the point."""
+def _tracks_rows(win: _Window, ds, steps, z, mask, V, gate_p, min_depth, t: int = 0):
+    """The projected, whitened rows of g tracks padded to n sightings (steps (g, n), pixels
+    z (g, n, 4), ``mask`` (g, n) the sightings that exist; a padded one names a clone of its
+    track): ``(H (g, 3n-3, N), r (g, 3n-3), f (g, 3), ok (g,), nis (g,), info (g, 3, 3))``.
+    ok: the point triangulates and its NIS passes the χ² gate of ``3 nᵢ - 3`` degrees of
+    freedom (nᵢ its sightings); info ``H_fᵀ H_f`` (whitened) the pixels' information on it.
+
+    A padded sighting enters as a zero row of H_f, H_x and r: the projection Q₂ of the
+    padded H_f is ``blockdiag(Q₂ of the track, I)`` up to a rotation, so ``Hᵀ H``, ``Hᵀ r``
+    and ``rᵀ r`` (hence the update and the NIS) are those of the track alone."""
     g0, n = steps.shape
     slot = np.searchsorted(win.steps, steps)
-    f, ok = triangulate_tracks(ds.K_s, ds.cam_T_imu, ds.K, ds.b, win.clones[slot], z,
+    f, ok = triangulate_tracks(ds.K_s, ds.cam_T_imu, ds.K, ds.b, win.clones[slot], z, mask,
                                min_depth=min_depth)
     N = win.Sigma.shape[0]
     out_H, out_r = np.zeros((g0, 3 * n - 3, N)), np.zeros((g0, 3 * n - 3))
@@ -168,35 +176,38 @@ def _tracks_rows(win: _Window, ds, steps, z, V, gate_p, min_depth):
     if not ok.any():
         return out_H, out_r, f, ok, out_nis, out_info
     tri = np.flatnonzero(ok)  # the rest is computed for the points that triangulate
-    slot, z, f = slot[tri], z[tri], f[tri]
+    slot, z, f, mask = slot[tri], z[tri], f[tri], mask[tri]
     g = len(tri)
-    poses = win.clones[slot]
-    zp, Hp, Hf, _ = track_jacobians(ds.K_s, ds.cam_T_imu, poses, f)
+    zp, Hp, Hf, _ = track_jacobians(ds.K_s, ds.cam_T_imu, win.clones[slot], f)
     Hp, Hf, r, Vd = compress_stereo(Hp.reshape(g * n, 4, 6), Hf.reshape(g * n, 4, 3),
                                     (z - zp).reshape(g * n, 4), V)
-    w = 1.0 / np.sqrt(Vd)  # whiten: unit noise
-    Hp = (Hp * w[:, None]).reshape(g, n, 3, 6)
-    Hf = (Hf * w[:, None]).reshape(g, 3 * n, 3)
+    w = (1.0 / np.sqrt(Vd)) * mask.reshape(-1, 1)  # whiten to unit noise; padding: 0
+    Hp = (Hp * w[..., None]).reshape(g, n, 3, 6)
+    Hf = (Hf * w[..., None]).reshape(g, 3 * n, 3)
     r = (r * w).reshape(g, 3 * n)
-    Hx = np.zeros((g, 3 * n, 6 * n))  # the columns of each track's own clones
+    Hx = np.zeros((g, 3 * n, 6 * n))  # the columns of each track's own sightings
     for i in range(n):
         Hx[:, 3 * i:3 * i + 3, 6 * i:6 * i + 6] = Hp[:, i]
-    H2, r2 = project_out_feature(Hx, Hf, r)
+    H2, r2 = project_out_feature(Hx, Hf, r)  # (g, 3n-3, 6n): columns of its sightings
     cols = (6 + 6 * slot[:, :, None] + np.arange(6)).reshape(g, 6 * n)
-    H = np.zeros((g, 3 * n - 3, N))
-    H[np.arange(g)[:, None, None], np.arange(3 * n - 3)[None, :, None], cols[:, None, :]] = H2
-    Sc = win.Sigma[cols[:, :, None], cols[:, None, :]]  # (g, 6n, 6n)
+    Sc = win.Sigma[cols[:, :, None], cols[:, None, :]]  # padded columns of H2 are zero
     S = H2 @ Sc @ np.swapaxes(H2, 1, 2) + np.eye(3 * n - 3)
+    gi, si = np.nonzero(mask)  # each real sighting: its clone's 6 columns of the full H
+    m = 3 * n - 3
+    H = np.zeros((g, m, N))
+    H[gi[:, None, None], np.arange(m)[None, :, None], cols.reshape(g, n, 6)[gi, si][:, None]] = (
+        H2.reshape(g, m, n, 6)[gi, :, si])
     try:
         L = np.linalg.cholesky(S)
     except np.linalg.LinAlgError as err:
-        raise FilterHealthError("a track's innovation covariance is not positive definite"
-                                ) from err
+        raise FilterHealthError(f"step {t}: the innovation covariance of a track "
+                                "is not positive definite") from err
     y = np.linalg.solve(L, r2[..., None])[..., 0]
     nis = np.einsum("gi,gi->g", y, y)
+    dof = 3 * mask.sum(axis=1) - 3
     if gate_p is not None:
-        ok[tri] = nis <= _chi2_ppf(gate_p, 3 * n - 3)
-    out_H[tri], out_r[tri], out_nis[tri] = H, r2, nis
+        ok[tri] = nis <= np.array([_chi2_ppf(gate_p, int(d)) for d in dof])
+    out_H[tri], out_r[tri], out_nis[tri] = H, r2, nis / dof  # NIS per degree of freedom
     out_info[tri] = np.swapaxes(Hf, 1, 2) @ Hf  # the pixels' information on f, clones fixed
     return out_H, out_r, f_all_at(f, tri, g0), ok, out_nis, out_info
 
@@ -286,21 +297,28 @@ def _run(ds, config, window, progress, T0) -> SlamResult:
                 counts["rejected_geometry"] += len(obs)
             else:
                 by_length.setdefault(len(obs), []).append((i, obs))
-        for n, group in by_length.items():
+        if by_length:
+            group = [item for items in by_length.values() for item in items]
+            n = max(len(obs) for _, obs in group)
             ids_g = np.array([i for i, _ in group])
-            st_g = np.array([[s for s, _ in obs] for _, obs in group])
-            z_g = np.array([[zz for _, zz in obs] for _, obs in group])
-            H, r, f, ok, nis, info = _tracks_rows(win, ds, st_g, z_g, V, gate_p,
-                                                   config.limits.min_depth)
+            lengths = np.array([len(obs) for _, obs in group])
+            mask = np.arange(n) < lengths[:, None]
+            st_g = np.array([[s for s, _ in obs] + [obs[-1][0]] * (n - len(obs))
+                             for _, obs in group])
+            z_g = np.zeros((len(group), n, 4))
+            for k, (_, obs) in enumerate(group):
+                z_g[k, :len(obs)] = [zz for _, zz in obs]
+            H, r, f, ok, nis, info = _tracks_rows(win, ds, st_g, z_g, mask, V, gate_p,
+                                                   config.limits.min_depth, t)
             tri = np.isfinite(f).all(axis=1)
-            counts["rejected_geometry"] += n * int((~ok & ~tri).sum())
-            counts["rejected_gate"] += n * int((~ok & tri).sum())
-            counts["accepted"] += n * int(ok.sum())
+            counts["rejected_geometry"] += int(lengths[~ok & ~tri].sum())
+            counts["rejected_gate"] += int(lengths[~ok & tri].sum())
+            counts["accepted"] += int(lengths[ok].sum())
             counts["tracks_used"] += int(ok.sum())
             if ok.any():
                 rows.append(H[ok].reshape(-1, H.shape[2]))
                 res.append(r[ok].reshape(-1))
-                nis_all.extend((nis[ok] / (3 * n - 3)).tolist())  # per dof: expected 1
+                nis_all.extend(nis[ok].tolist())  # per degree of freedom: expected 1
                 counts["reinitialized"] += int(np.isfinite(landmarks[ids_g[ok], 0]).sum())
                 landmarks[ids_g[ok]] = f[ok]
                 lm_covs[ids_g[ok]] = np.linalg.inv(info[ok])

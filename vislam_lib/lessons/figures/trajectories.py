@@ -141,6 +141,8 @@ def run_figure_title(figures: dict, label: str = "estimate") -> str:
         parts.append(f"gate accepts {100 * g('gate_accept_share'):.1f} %")
     if g("mean_nis") is not None:
         parts.append(f"mean NIS {_merit(g('mean_nis'))} (4 expected before the gate)")
+    if g("nis_per_dof") is not None:
+        parts.append(f"mean NIS per dof {_merit(g('nis_per_dof'))} (1 expected)")
     return "   ·   ".join(parts)
 
 
