@@ -160,3 +160,18 @@ def test_msckf_is_consistent_over_monte_carlo_runs():
 def test_window_must_be_two_or_more(drive):
     with pytest.raises(InputError, match="window"):
         run_msckf(drive, window=1)
+
+
+def test_student_t_weights_keep_heavy_tailed_tracks():
+    """Student-t pixels (ν = 3): the χ² gate of a whole track rejects most tracks (one wild
+    sighting is enough); weighing each sighting by its own residual keeps them, more accurate
+    (measured: 26 % -> 99 % accepted, ATE 0.156 -> 0.126 m, NIS per dof 0.97)."""
+    ds = simulate(n_steps=300, seed=6, pixel_dof=3.0)
+    plain = run_msckf(ds, SlamConfig(sigma_px=1.0))
+    robust = run_msckf(ds, SlamConfig(sigma_px=1.0, robust="student-t"))
+
+    def share(r):
+        return r.stats["accepted"] / (r.stats["accepted"] + r.stats["rejected_gate"])
+    assert share(plain) < 0.5 and share(robust) > 0.95
+    assert ate(robust.poses, ds.gt_poses).rmse < 0.9 * ate(plain.poses, ds.gt_poses).rmse
+    assert 0.85 < robust.stats["nis_per_dof"] < 1.1

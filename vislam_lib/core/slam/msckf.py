@@ -32,6 +32,7 @@ from ..errors import FilterHealthError
 from ..lie import adjoint, exp_se3, hat, inv_se3
 from ..predict import check_motion
 from .config import SlamConfig, SlamResult, step_noises
+from .robust import weight_function
 from .update import compress_stereo
 
 __all__ = ["track_jacobians", "triangulate_tracks", "project_out_feature", "run_msckf",
@@ -57,12 +58,14 @@ def track_jacobians(K_s, cam_T_imu, poses, f):
 
 
 def triangulate_tracks(K_s, cam_T_imu, K, b, poses, z, mask=None, iterations: int = 4,
-                       min_depth: float = 1.0):
+                       min_depth: float = 1.0, weigh=None, sigma_px: float = 1.0):
     """Gauss–Newton estimates of g points, each from its stereo sightings z (g, n, 4) at
     poses (g, n, 4, 4) (``mask`` (g, n): which sightings exist; None: all), started from the
     stereo triangulation of each point's sighting with the largest disparity. Returns
     ``(f (g, 3), ok (g,))``; not ok where no start triangulates or the point ends within
-    ``min_depth`` of (or behind) a camera."""
+    ``min_depth`` of (or behind) a camera. ``weigh`` (a sighting's squared residual in units
+    of ``sigma_px`` -> weight, :func:`~.robust.weight_function`) makes it iteratively
+    reweighted least squares (a robust estimate)."""
     z = np.asarray(z, dtype=float)
     g = len(z)
     mask = np.ones(z.shape[:2], dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
@@ -73,11 +76,13 @@ def triangulate_tracks(K_s, cam_T_imu, K, b, poses, z, mask=None, iterations: in
     imu_T_cam = inv_se3(cam_T_imu)
     s = p_c @ imu_T_cam[:3, :3].T + imu_T_cam[:3, 3]  # IMU frame
     f = np.einsum("gij,gj->gi", Tb[:, :3, :3], s) + Tb[:, :3, 3]
-    w = mask[..., None, None]  # absent sightings weigh nothing
     for _ in range(iterations):
         zp, _, H_f, q = track_jacobians(K_s, cam_T_imu, poses, f)
-        J = (H_f * w).reshape(g, -1, 3)
-        JtJ = np.swapaxes(J, 1, 2) @ J + 1e-12 * np.eye(3)
+        w = mask.astype(float)  # absent sightings weigh nothing
+        if weigh is not None:
+            w = w * weigh(np.sum((z - zp) ** 2, axis=-1) / sigma_px**2)
+        J = (H_f * w[..., None, None]).reshape(g, -1, 3)
+        JtJ = np.swapaxes(J, 1, 2) @ H_f.reshape(g, -1, 3) + 1e-12 * np.eye(3)
         Jtr = np.einsum("gmi,gm->gi", J, (z - zp).reshape(g, -1))
         step = np.linalg.solve(JtJ, Jtr[..., None])[..., 0]
         f = f + step
@@ -156,7 +161,8 @@ class _Window:
         return A @ self.Sigma[:6, :6] @ A.T
 
 
-def _tracks_rows(win: _Window, ds, steps, z, mask, V, gate_p, min_depth, t: int = 0):
+def _tracks_rows(win: _Window, ds, steps, z, mask, V, gate_p, min_depth, t: int = 0,
+                 weigh=None):
     """The projected, whitened rows of g tracks padded to n sightings (steps (g, n), pixels
     z (g, n, 4), ``mask`` (g, n) the sightings that exist; a padded one names a clone of its
     track): ``(H (g, 3n-3, N), r (g, 3n-3), f (g, 3), ok (g,), nis (g,), info (g, 3, 3))``.
@@ -168,8 +174,9 @@ def _tracks_rows(win: _Window, ds, steps, z, mask, V, gate_p, min_depth, t: int 
     and ``rᵀ r`` (hence the update and the NIS) are those of the track alone."""
     g0, n = steps.shape
     slot = np.searchsorted(win.steps, steps)
+    sigma_px = float(np.sqrt(V[0, 0]))
     f, ok = triangulate_tracks(ds.K_s, ds.cam_T_imu, ds.K, ds.b, win.clones[slot], z, mask,
-                               min_depth=min_depth)
+                               min_depth=min_depth, weigh=weigh, sigma_px=sigma_px)
     N = win.Sigma.shape[0]
     out_H, out_r = np.zeros((g0, 3 * n - 3, N)), np.zeros((g0, 3 * n - 3))
     out_nis, out_info = np.full(g0, np.inf), np.zeros((g0, 3, 3))
@@ -182,6 +189,8 @@ def _tracks_rows(win: _Window, ds, steps, z, mask, V, gate_p, min_depth, t: int 
     Hp, Hf, r, Vd = compress_stereo(Hp.reshape(g * n, 4, 6), Hf.reshape(g * n, 4, 3),
                                     (z - zp).reshape(g * n, 4), V)
     w = (1.0 / np.sqrt(Vd)) * mask.reshape(-1, 1)  # whiten to unit noise; padding: 0
+    if weigh is not None:  # a robust model: sighting i has the noise V / wᵢ
+        w = w * np.sqrt(weigh(np.sum((r * w) ** 2, axis=1)))[:, None]
     Hp = (Hp * w[..., None]).reshape(g, n, 3, 6)
     Hf = (Hf * w[..., None]).reshape(g, 3 * n, 3)
     r = (r * w).reshape(g, 3 * n)
@@ -261,6 +270,7 @@ def _run(ds, config, window, progress, T0) -> SlamResult:
     Ws = step_noises(ds, config, tau)
     V = config.sigma_px**2 * np.eye(4)
     gate_p = None if config.gate is None else float(stats.chi2.cdf(config.gate, 4))
+    weigh = weight_function(config, d=3)  # a compressed stereo sighting has 3 rows
     if T0 is None:
         T0 = ds.gt_poses[0] if ds.gt_poses is not None else np.eye(4)
     win = _Window(T0, config.prior_std)
@@ -309,7 +319,7 @@ def _run(ds, config, window, progress, T0) -> SlamResult:
             for k, (_, obs) in enumerate(group):
                 z_g[k, :len(obs)] = [zz for _, zz in obs]
             H, r, f, ok, nis, info = _tracks_rows(win, ds, st_g, z_g, mask, V, gate_p,
-                                                   config.limits.min_depth, t)
+                                                   config.limits.min_depth, t, weigh)
             tri = np.isfinite(f).all(axis=1)
             counts["rejected_geometry"] += int(lengths[~ok & ~tri].sum())
             counts["rejected_gate"] += int(lengths[~ok & tri].sum())

@@ -30,7 +30,7 @@ from ..camera import observe
 from .second_order import observation_terms
 from .update import joint_update, observation_nis
 
-__all__ = ["ROBUST_MODELS", "weights", "weight_function", "nis_distribution",
+__all__ = ["ROBUST_MODELS", "weights", "weight_function", "nis_distribution", "fit_student_t",
            "gate_threshold", "truncated_mean", "nis_quantiles", "UpdateOutcome",
            "robust_update"]
 
@@ -53,12 +53,13 @@ def _param(config) -> float:
     return config.robust_dof if config.robust == "student-t" else config.huber_k
 
 
-def weight_function(config):
-    """``nis -> w`` of a ``SlamConfig`` (None when ``config.robust`` is None)."""
+def weight_function(config, d: int = _D):
+    """``nis -> w`` of a ``SlamConfig`` for residuals of d rows (None when
+    ``config.robust`` is None)."""
     if config.robust is None:
         return None
     kind, p = config.robust, _param(config)
-    return lambda nis: weights(nis, kind, p)
+    return lambda nis: weights(nis, kind, p, d)
 
 
 def nis_distribution(kind: str | None = None, param: float | None = None, d: int = _D):
@@ -97,6 +98,29 @@ def truncated_mean(dist, gate: float | None) -> float:
         return float(dist.mean())
     p = (np.arange(20000) + 0.5) / 20000 * dist.cdf(gate)  # E[X | X ≤ g] = mean of F⁻¹(p)
     return float(dist.ppf(p).mean())
+
+
+def fit_student_t(nis, gate: float | None, d: int = _D) -> tuple[float, float]:
+    """The Student-t pixel model that best explains NIS values computed with a nominal V
+    and accepted below ``gate``: ``(s, ν)`` with the model's V = s² V_nominal, by maximum
+    likelihood of the truncated law (``NIS / s²`` follows ``d F(d, ν)`` below
+    ``gate / s²``; log-likelihood ``Σ log f_ν(NISᵢ/s²) - n log s² - n log F_ν(gate/s²)``).
+    Neglects ``H Σ Hᵀ`` against V, as :func:`nis_distribution` does."""
+    from scipy.optimize import minimize
+
+    x = np.asarray(nis, dtype=float)
+    if len(x) < 10 or not np.isfinite(x).all():
+        raise ValueError(f"fit_student_t: expected at least 10 finite NIS values, got {len(x)}")
+    top = np.inf if gate is None else gate
+
+    def nll(p):
+        c, nu = np.exp(p)  # c = 1/s²
+        law = stats.f(d, nu, scale=d)
+        return -(law.logpdf(c * x).sum() + len(x) * np.log(c) - len(x) * law.logcdf(c * top))
+
+    c, nu = np.exp(minimize(nll, [0.0, np.log(4.0)], method="Nelder-Mead",
+                            options={"xatol": 1e-4, "fatol": 1e-6}).x)
+    return float(1.0 / np.sqrt(c)), float(nu)
 
 
 def nis_quantiles(nis, dist, gate: float | None):
