@@ -143,14 +143,25 @@ def test_dead_reckoning_start_and_bad_input(drive):
         batch_optimum(short, zero, init="dead-reckoning")
 
 
-def test_a_failed_smoother_start_falls_back_to_dead_reckoning(monkeypatch):
+def test_a_failed_smoother_start_tries_a_longer_lag_then_dead_reckoning(monkeypatch):
     import vislam_lib.optimum.batch as batch_module
 
-    def broken(*args, **kwargs):
-        raise FilterHealthError("smoother, step 3: Indeterminate linear system")
+    real = batch_module.fixed_lag_smoother
 
-    monkeypatch.setattr(batch_module, "fixed_lag_smoother", broken)
+    def broken_below(limit):
+        def smoother(ds, config, lag, **kw):
+            if lag < limit:
+                raise FilterHealthError("smoother, step 3: Indeterminate linear system")
+            return real(ds, config, lag=lag, **kw)
+        return smoother
+
     ds = simulate(n_steps=30, seed=6)
+    monkeypatch.setattr(batch_module, "fixed_lag_smoother", broken_below(2.0))
     res = batch_optimum(ds, covariances=False)
-    assert res.stats["init"] == "dead-reckoning (smoother, step 3: Indeterminate linear system)"
+    assert res.stats["init"] == ("smoother (2 s); failed: lag 1 s: smoother, step 3: "
+                                 "Indeterminate linear system")
+    monkeypatch.setattr(batch_module, "fixed_lag_smoother", broken_below(10.0))
+    res = batch_optimum(ds, covariances=False)
+    assert res.stats["init"].startswith("dead-reckoning (the smoother failed: lag 1 s: ")
+    assert res.stats["init"].count("Indeterminate") == 3
     assert 0.5 < res.stats["cost_ratio"] < 2

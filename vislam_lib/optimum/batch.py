@@ -11,10 +11,11 @@ some landmarks behind a camera, where GTSAM's stereo factor has a constant error
 Jacobian, so they never come back (20 such factors held 99.9 % of the final cost). So by
 default
 (``init="smoother"``) it starts from a fixed-lag smoother's pass over the drive
-(:func:`~.smoother.fixed_lag_smoother`, lag ``init_lag`` s): the standard incremental
-initialization, after which LM converges in a few iterations. Where the smoother itself
-breaks down (GTSAM's incremental smoother met an indeterminate system on the real 03 at step
-124), LM starts from dead reckoning instead, and ``stats["init"]`` says so and why.
+(:func:`~.smoother.fixed_lag_smoother`, lag ``init_lags[0]`` s): the standard incremental
+initialization, after which LM converges in a few iterations. Where the smoother breaks
+down (GTSAM met an indeterminate system at 1 s on a 1000-step drive, seed 4, step 502, and
+went through at 2 s), the next lag of ``init_lags`` is tried; where all fail (the real 03,
+step 124), LM starts from dead reckoning. ``stats["init"]`` says which start, and why.
 """
 
 from __future__ import annotations
@@ -69,7 +70,7 @@ def pose_marginals(graph, values, n_steps: int) -> np.ndarray:
 
 
 def batch_optimum(ds, config: SlamConfig | None = None, *, T0=None, init: str = "smoother",
-                  init_lag: float = 1.0, covariances: bool = True, max_iterations: int = 100,
+                  init_lags=(1.0, 2.0, 4.0), covariances: bool = True, max_iterations: int = 100,
                   relative_tol: float = 1e-6, absolute_tol: float = 1e-6) -> SlamResult:
     """Optimize the whole drive of ``ds`` with the noise of ``config`` (the filter's).
 
@@ -88,11 +89,18 @@ def batch_optimum(ds, config: SlamConfig | None = None, *, T0=None, init: str = 
     start = time.perf_counter()
     guess = lm0 = None
     if init == "smoother":
-        try:
-            first = fixed_lag_smoother(ds, config, lag=init_lag, T0=T0, covariances=False)
+        failed = []
+        for lag in init_lags:
+            try:
+                first = fixed_lag_smoother(ds, config, lag=lag, T0=T0, covariances=False)
+            except FilterHealthError as err:
+                failed.append(f"lag {lag:g} s: {err}")
+                continue
             guess, lm0 = first.smoothed_poses, first.landmarks
-        except FilterHealthError as err:
-            init = f"dead-reckoning ({err})"
+            init = f"smoother ({lag:g} s)" + (f"; failed: {'; '.join(failed)}" if failed else "")
+            break
+        else:
+            init = f"dead-reckoning (the smoother failed: {'; '.join(failed)})"
     init_s = time.perf_counter() - start
     graph, values, builder = build_batch_graph(ds, config, guess, T0)
     T, known = ds.n_steps, builder.known
