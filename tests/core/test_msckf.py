@@ -15,6 +15,7 @@ from vislam_lib.core.metrics import ate, nees_band
 from vislam_lib.core.numdiff import fd_jacobian
 from vislam_lib.core.slam import SlamConfig, run_msckf, run_slam
 from vislam_lib.core.slam.msckf import (
+    _information,
     _tracks_rows,
     _update,
     _Window,
@@ -88,21 +89,22 @@ def test_null_space_update_equals_point_in_state_with_flat_prior():
         K_s, cam_T_imu = K_S, CAM_T_IMU
     Data.K, Data.b = K, B
     mask = np.ones((1, n), dtype=bool)
-    H, r, fhat, ok, nis, _ = _tracks_rows(win, Data, np.arange(n)[None], z[None], mask, V,
-                                          None, 1.0)
+    H, r, cols, fhat, ok, nis, _ = _tracks_rows(win, Data, np.arange(n)[None], z[None], mask,
+                                                V, None, 1.0)
     assert ok[0]
+    N = win.Sigma.shape[0]
+    Lam, eta = _information(H, r, cols, N)
     # padded with 3 absent sightings (naming clone 0): the same Hᵀ H, Hᵀ r and NIS
-    Hp_, rp_, fp_, okp, nisp, _ = _tracks_rows(
+    Hp_, rp_, colsp, fp_, okp, nisp, _ = _tracks_rows(
         win, Data, np.r_[np.arange(n), 0, 0, 0][None], np.r_[z, np.zeros((3, 4))][None],
         np.r_[mask[0], False, False, False][None], V, None, 1.0)
     assert okp[0] and np.allclose(fp_, fhat) and np.isclose(nisp[0], nis[0])
-    assert np.allclose(Hp_[0].T @ Hp_[0], H[0].T @ H[0], atol=1e-9)
-    assert np.allclose(Hp_[0].T @ rp_[0], H[0].T @ r[0], atol=1e-9)
+    Lamp, etap = _information(Hp_, rp_, colsp, N)
+    assert np.allclose(Lamp, Lam, atol=1e-9) and np.allclose(etap, eta, atol=1e-9)
     S0, mu0, clones0 = win.Sigma.copy(), win.mu.copy(), win.clones.copy()
     # textbook: x = [ξ, δf], whitened full rows (uL, uR, v̄ with v̄'s variance 1/2)
     zp, Hp, Hf, _ = track_jacobians(K_S, CAM_T_IMU, win.clones, fhat[0])
     P = np.array([[1, 0, 0, 0], [0, 0, 1, 0], [0, 0.5, 0, 0.5]]) * np.array([[1], [1], [2**0.5]])
-    N = S0.shape[0]
     Ha = np.zeros((3 * n, N + 3))
     for c in range(n):
         Ha[3 * c:3 * c + 3, 6 + 6 * c:12 + 6 * c] = P @ Hp[c]
@@ -113,7 +115,7 @@ def test_null_space_update_equals_point_in_state_with_flat_prior():
     Kg = np.linalg.solve(Ha @ Sa @ Ha.T + np.eye(3 * n), Ha @ Sa).T
     delta = Kg @ ra
     Sa_post = Sa - Kg @ Ha @ Sa
-    _update(win, H[0], r[0], 0)
+    _update(win, Lam, eta, 0)
     assert np.allclose(win.Sigma, Sa_post[:N, :N], rtol=1e-5, atol=1e-7 * np.abs(S0).max())
     assert np.allclose(win.mu, exp_se3(delta[:6]) @ mu0, atol=1e-7)
     assert np.allclose(win.clones, exp_se3(delta[6:N].reshape(-1, 6)) @ clones0, atol=1e-7)

@@ -24,7 +24,6 @@ import time
 
 import numpy as np
 from scipy import stats
-from scipy.linalg import LinAlgError, cholesky, qr, solve_triangular
 from threadpoolctl import threadpool_limits
 
 from ..camera import dpi_dq, pi, triangulate
@@ -84,13 +83,21 @@ def triangulate_tracks(K_s, cam_T_imu, K, b, poses, z, mask=None, iterations: in
         J = (H_f * w[..., None, None]).reshape(g, -1, 3)
         JtJ = np.swapaxes(J, 1, 2) @ H_f.reshape(g, -1, 3) + 1e-12 * np.eye(3)
         Jtr = np.einsum("gmi,gm->gi", J, (z - zp).reshape(g, -1))
-        step = np.linalg.solve(JtJ, Jtr[..., None])[..., 0]
+        step = _solve3(JtJ, Jtr)
         f = f + step
         if np.abs(step).max() < 1e-9 * max(1.0, np.abs(f).max()):
             break
     q = track_jacobians(K_s, cam_T_imu, poses, f)[3]
     ok &= ((q[..., 2] > min_depth) | ~mask).all(axis=1) & np.isfinite(f).all(axis=1)
     return f, ok
+
+
+def _solve3(A, b):
+    """Solve the symmetric 3 x 3 systems A (g, 3, 3) x = b (g, 3) by the adjugate (one
+    vectorized expression instead of g small LU calls)."""
+    adj = np.cross(A[:, [1, 2, 0]][:, :, None], A[:, [2, 0, 1]][:, :, None])[:, :, 0]
+    det = np.einsum("gi,gi->g", A[:, 0], adj[:, 0])
+    return np.einsum("gij,gj->gi", adj, b) / det[:, None]
 
 
 def project_out_feature(H_x, H_f, r):
@@ -165,7 +172,8 @@ def _tracks_rows(win: _Window, ds, steps, z, mask, V, gate_p, min_depth, t: int 
                  weigh=None):
     """The projected, whitened rows of g tracks padded to n sightings (steps (g, n), pixels
     z (g, n, 4), ``mask`` (g, n) the sightings that exist; a padded one names a clone of its
-    track): ``(H (g, 3n-3, N), r (g, 3n-3), f (g, 3), ok (g,), nis (g,), info (g, 3, 3))``.
+    track): ``(H (g, 3n-3, 6n), r (g, 3n-3), cols (g, 6n), f (g, 3), ok (g,), nis (g,),
+    info (g, 3, 3))``, H over the columns ``cols`` of Σ (its sightings' clones).
     ok: the point triangulates and its NIS passes the χ² gate of ``3 nᵢ - 3`` degrees of
     freedom (nᵢ its sightings); info ``H_fᵀ H_f`` (whitened) the pixels' information on it.
 
@@ -177,11 +185,11 @@ def _tracks_rows(win: _Window, ds, steps, z, mask, V, gate_p, min_depth, t: int 
     sigma_px = float(np.sqrt(V[0, 0]))
     f, ok = triangulate_tracks(ds.K_s, ds.cam_T_imu, ds.K, ds.b, win.clones[slot], z, mask,
                                min_depth=min_depth, weigh=weigh, sigma_px=sigma_px)
-    N = win.Sigma.shape[0]
-    out_H, out_r = np.zeros((g0, 3 * n - 3, N)), np.zeros((g0, 3 * n - 3))
+    out_H, out_r = np.zeros((g0, 3 * n - 3, 6 * n)), np.zeros((g0, 3 * n - 3))
+    out_cols = np.zeros((g0, 6 * n), dtype=np.intp)
     out_nis, out_info = np.full(g0, np.inf), np.zeros((g0, 3, 3))
     if not ok.any():
-        return out_H, out_r, f, ok, out_nis, out_info
+        return out_H, out_r, out_cols, f, ok, out_nis, out_info
     tri = np.flatnonzero(ok)  # the rest is computed for the points that triangulate
     slot, z, f, mask = slot[tri], z[tri], f[tri], mask[tri]
     g = len(tri)
@@ -201,11 +209,6 @@ def _tracks_rows(win: _Window, ds, steps, z, mask, V, gate_p, min_depth, t: int 
     cols = (6 + 6 * slot[:, :, None] + np.arange(6)).reshape(g, 6 * n)
     Sc = win.Sigma[cols[:, :, None], cols[:, None, :]]  # padded columns of H2 are zero
     S = H2 @ Sc @ np.swapaxes(H2, 1, 2) + np.eye(3 * n - 3)
-    gi, si = np.nonzero(mask)  # each real sighting: its clone's 6 columns of the full H
-    m = 3 * n - 3
-    H = np.zeros((g, m, N))
-    H[gi[:, None, None], np.arange(m)[None, :, None], cols.reshape(g, n, 6)[gi, si][:, None]] = (
-        H2.reshape(g, m, n, 6)[gi, :, si])
     try:
         L = np.linalg.cholesky(S)
     except np.linalg.LinAlgError as err:
@@ -216,9 +219,21 @@ def _tracks_rows(win: _Window, ds, steps, z, mask, V, gate_p, min_depth, t: int 
     dof = 3 * mask.sum(axis=1) - 3
     if gate_p is not None:
         ok[tri] = nis <= np.array([_chi2_ppf(gate_p, int(d)) for d in dof])
-    out_H[tri], out_r[tri], out_nis[tri] = H, r2, nis / dof  # NIS per degree of freedom
+    out_H[tri], out_r[tri], out_cols[tri] = H2, r2, cols
+    out_nis[tri] = nis / dof  # NIS per degree of freedom
     out_info[tri] = np.swapaxes(Hf, 1, 2) @ Hf  # the pixels' information on f, clones fixed
-    return out_H, out_r, f_all_at(f, tri, g0), ok, out_nis, out_info
+    return out_H, out_r, out_cols, f_all_at(f, tri, g0), ok, out_nis, out_info
+
+
+def _information(H2, r2, cols, N: int):
+    """``(Λ = Hᵀ H (N, N), η = Hᵀ r (N,))`` of g projected tracks, each with rows H2
+    (m, 6n) over the columns ``cols`` (6n,) of Σ (a padded sighting's columns are zero in
+    H2, so summing duplicates is exact)."""
+    L = np.swapaxes(H2, 1, 2) @ H2  # (g, 6n, 6n)
+    e = np.einsum("gmi,gm->gi", H2, r2)
+    idx = (cols[:, :, None] * N + cols[:, None, :]).ravel()
+    Lam = np.bincount(idx, weights=L.ravel(), minlength=N * N).reshape(N, N)
+    return Lam, np.bincount(cols.ravel(), weights=e.ravel(), minlength=N)
 
 
 def f_all_at(f, rows, g0):
@@ -228,25 +243,24 @@ def f_all_at(f, rows, g0):
     return out
 
 
-def _update(win: _Window, H, r, t: int) -> None:
-    """``Σ ← Σ - Σ Hᵀ S⁻¹ H Σ``, ``δ = Σ Hᵀ S⁻¹ r`` (S = H Σ Hᵀ + I), by a QR compression of
-    tall H first (``H = Q₁ R``: the same update with R and Q₁ᵀ r)."""
-    if H.shape[0] > H.shape[1]:
-        Q1, Rr = qr(H, mode="economic")
-        H, r = Rr, Q1.T @ r
-    HS = H @ win.Sigma
-    S = HS @ H.T + np.eye(len(r))
+def _update(win: _Window, Lam, eta, t: int) -> None:
+    """The EKF update with whitened rows H, r given by ``Λ = Hᵀ H``, ``η = Hᵀ r``:
+    ``Σ ← Σ - Σ Hᵀ (H Σ Hᵀ + I)⁻¹ H Σ = Σ - Σ (I + Λ Σ)⁻¹ Λ Σ``,
+    ``δ = Σ (I + Λ Σ)⁻¹ η`` (push-through: ``Hᵀ (H Σ Hᵀ + I)⁻¹ = (I + Λ Σ)⁻¹ Hᵀ``), one N x N
+    solve however many rows the step has. ``I + Λ Σ`` has eigenvalues >= 1."""
+    S = win.Sigma
+    N = len(S)
+    A = np.eye(N) + Lam @ S
     try:
-        L = cholesky(S, lower=True, check_finite=False)
-    except LinAlgError as err:
-        raise FilterHealthError(f"step {t}: the innovation covariance of the window update "
-                                f"({len(r)}x{len(r)}) is not positive definite") from err
-    Bt = solve_triangular(L, HS, lower=True, check_finite=False).T  # Σ Hᵀ L⁻ᵀ
-    delta = Bt @ solve_triangular(L, r, lower=True, check_finite=False)
+        X = np.linalg.solve(A, np.column_stack([Lam @ S, eta]))
+    except np.linalg.LinAlgError as err:
+        raise FilterHealthError(f"step {t}: the window update's I + Λ Σ ({N}x{N}) is "
+                                "singular") from err
+    delta = S @ X[:, N]
     if not np.isfinite(delta).all():
         raise FilterHealthError(f"step {t}: the state correction is not finite")
-    win.Sigma -= Bt @ Bt.T
-    win.Sigma = 0.5 * (win.Sigma + win.Sigma.T)
+    S = S - S @ X[:, :N]
+    win.Sigma = 0.5 * (S + S.T)
     win.retract(delta)
 
 
@@ -299,16 +313,15 @@ def _run(ds, config, window, progress, T0) -> SlamResult:
         if oldest is not None:
             use += [i for i, obs in tracks.items() if obs[0][0] == oldest and i not in ended]
         t0 = time.perf_counter()
-        rows, res = [], []
-        by_length: dict[int, list] = {}
+        lams, etas = [], []  # the information Hᵀ H, Hᵀ r of the step's tracks
+        buckets: dict[int, list] = {}  # tracks of 2, 3-4, 5-8, 9-16, ... sightings
         for i in use:
             obs = tracks.pop(i, [])
             if len(obs) < 2:
                 counts["rejected_geometry"] += len(obs)
             else:
-                by_length.setdefault(len(obs), []).append((i, obs))
-        if by_length:
-            group = [item for items in by_length.values() for item in items]
+                buckets.setdefault((len(obs) - 1).bit_length(), []).append((i, obs))
+        for group in buckets.values():  # padded to the longest of its bucket
             n = max(len(obs) for _, obs in group)
             ids_g = np.array([i for i, _ in group])
             lengths = np.array([len(obs) for _, obs in group])
@@ -318,22 +331,23 @@ def _run(ds, config, window, progress, T0) -> SlamResult:
             z_g = np.zeros((len(group), n, 4))
             for k, (_, obs) in enumerate(group):
                 z_g[k, :len(obs)] = [zz for _, zz in obs]
-            H, r, f, ok, nis, info = _tracks_rows(win, ds, st_g, z_g, mask, V, gate_p,
-                                                   config.limits.min_depth, t, weigh)
+            H, r, cols, f, ok, nis, info = _tracks_rows(win, ds, st_g, z_g, mask, V, gate_p,
+                                                         config.limits.min_depth, t, weigh)
             tri = np.isfinite(f).all(axis=1)
             counts["rejected_geometry"] += int(lengths[~ok & ~tri].sum())
             counts["rejected_gate"] += int(lengths[~ok & tri].sum())
             counts["accepted"] += int(lengths[ok].sum())
             counts["tracks_used"] += int(ok.sum())
             if ok.any():
-                rows.append(H[ok].reshape(-1, H.shape[2]))
-                res.append(r[ok].reshape(-1))
+                Lam, eta = _information(H[ok], r[ok], cols[ok], win.Sigma.shape[0])
+                lams.append(Lam)
+                etas.append(eta)
                 nis_all.extend(nis[ok].tolist())  # per degree of freedom: expected 1
                 counts["reinitialized"] += int(np.isfinite(landmarks[ids_g[ok], 0]).sum())
                 landmarks[ids_g[ok]] = f[ok]
                 lm_covs[ids_g[ok]] = np.linalg.inv(info[ok])
-        if rows:
-            _update(win, np.vstack(rows), np.concatenate(res), t)
+        if lams:
+            _update(win, sum(lams), sum(etas), t)
             update_time[t] = time.perf_counter() - t0
         if oldest is not None:
             win.drop_oldest()
