@@ -136,3 +136,14 @@ def test_student_t_update_fits_heavy_tailed_pixels():
     from vislam_lib.core.metrics import ate
 
     assert ate(rob.poses, ds.gt_poses).rmse < ate(gauss.poses, ds.gt_poses).rmse
+
+
+def test_fit_student_t_recovers_the_scale_and_dof_below_a_gate():
+    rng = np.random.default_rng(4)
+    for nu, s in [(3.0, 1.0), (6.0, 0.5)]:
+        lam = rng.gamma(nu / 2, 2 / nu, 40000)
+        nis = (rng.standard_normal((40000, 4)) ** 2).sum(1) / lam * s**2
+        s_hat, nu_hat = robust.fit_student_t(nis[nis <= GATE_CHI2_4], GATE_CHI2_4)
+        assert abs(s_hat / s - 1) < 0.03 and abs(nu_hat / nu - 1) < 0.15, (s_hat, nu_hat)
+    with pytest.raises(ValueError, match="at least 10"):
+        robust.fit_student_t(np.ones(3), GATE_CHI2_4)

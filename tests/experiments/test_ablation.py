@@ -85,6 +85,11 @@ def test_one_change_per_row(diag):
                 {"gyro_bias", "bias_prior_std", "bias_walk"}, {"robust"}, {"drop_p"}]
     for a, b, want in zip(tail[:-1], tail[1:], expected, strict=True):
         assert a.corrections is b.corrections and _changes(a.config, b.config) == want
+    # the Student-t row with a fitted pixel model changes the pixel model only
+    fitted = ab.ablation_steps(diag, student_t=(0.7, 3.0))
+    t = [s for s in fitted if s.config.robust]
+    assert _changes(fitted[labels.index("+ bias state")].config, t[0].config) == {
+        "robust", "robust_dof", "sigma_px"} and t[0].config.robust_dof == 3.0
 
 
 def test_rows_against_the_truth(faulty, diag):
@@ -103,3 +108,15 @@ def test_rows_against_the_truth(faulty, diag):
     assert abs(rows["+ measured noise"].mean_nis / rows["+ measured noise"].expected_nis - 1) < 0.1
     text = ab.table(list(rows.values()))
     assert len(text.splitlines()) == 6 and "ATE m" in text
+
+
+def test_the_student_t_rows_use_the_model_fitted_to_the_gaussian_rows_nis():
+    """On Student-t pixels (ν = 3) the fit finds a heavy tail, and the Student-t row uses
+    >= 90 % of the observations with a mean NIS within 10 % of its model's."""
+    ds = simulate(n_steps=200, seed=5, sigma_px=0.5, pixel_dof=3.0,
+                  faults=Faults(gyro_bias=(0.006, -0.004, 0.009)))
+    rows = {r.label: r for r in ab.ablation(ds, diagnose(ds))}
+    t, g = rows["+ Student-t update"], rows["+ bias state"]
+    assert g.accepted < 0.9 <= t.accepted, (g.accepted, t.accepted)
+    assert abs(t.mean_nis / t.expected_nis - 1) < 0.1, (t.mean_nis, t.expected_nis)
+    assert t.expected_nis > 1.1 * g.expected_nis  # the fitted law is heavier than χ²₄

@@ -36,31 +36,26 @@ def real(real_03_path):
     return load(real_03_path, extrinsic="auto", quiet=True)
 
 
-@pytest.fixture(scope="module")
-def real_steps(real):
-    return {s.label: s for s in ablation.ablation_steps(diagnose(real))}
-
-
-def test_the_ablation_separates_the_causes_on_the_real_03(real, real_steps):
+def test_the_ablation_separates_the_causes_on_the_real_03(real):
     """Lesson 06's rows on 03: the gyro bias taken off ω alone cuts the altitude range the
     most; the data fixes together raise the gate's acceptance above 90 %; the measured
-    pixel noise (a robust scale) then gates the heavy tail, which the Student-t update and
-    the landmark check take back."""
+    pixel noise (a robust scale) then gates the heavy tail, which the fitted Student-t
+    update and the landmark check take back, with the NIS its model expects."""
     t0 = time.perf_counter()
-    rows = {k: ablation.run_row(real, real_steps[k])
-            for k in ("raw data, report's filter", "only: gyro bias off ω", "all data fixes",
-                      "+ bias state", "+ landmark health")}
+    rows = {r.label: r for r in ablation.ablation(real, diagnose(real))}
     elapsed = time.perf_counter() - t0
     raw, bias_only = rows["raw data, report's filter"], rows["only: gyro bias off ω"]
     assert raw.altitude > 100 and raw.accepted < 0.75, raw
     assert bias_only.altitude < 0.5 * raw.altitude
     assert rows["all data fixes"].accepted >= 0.9 > raw.accepted
     best, gauss = rows["+ landmark health"], rows["+ bias state"]
-    assert best.altitude <= 30 and best.altitude < 0.2 * raw.altitude, best
-    assert best.accepted > gauss.accepted + 0.15, (best.accepted, gauss.accepted)
+    assert gauss.accepted < 0.7
+    assert best.altitude <= 30 and best.accepted >= 0.9, best
+    assert abs(best.mean_nis / best.expected_nis - 1) < 0.1, (best.mean_nis, best.expected_nis)
+    assert best.config.robust_dof < 4  # 03's residuals: heavier-tailed than ν = 4
     for r in rows.values():
         assert np.isfinite(r.altitude) and np.isfinite(r.mean_nis)
-    assert elapsed < 60, f"five runs of the real 03 took {elapsed:.0f} s"
+    assert elapsed < 90, f"the diagnosis and ten runs of the real 03 took {elapsed:.0f} s"
 
 
 # ------------------------------------------------------------------ always run

@@ -8,7 +8,8 @@ EKF once per row of :func:`ablation_steps`:
 3. all of them together, same filter;
 4. then the filter's noise levels as measured on the file (σ_px, σ_v, σ_ω);
 5. then a gyro-bias state (prior from the measurement);
-6. then the robust (Student-t) update;
+6. then the robust (Student-t) update, its scale and ν fitted to the accepted NIS of row 5
+   (``robust.fit_student_t``: a measurement on the file, not a constant);
 7. then the landmark health check (landmarks seeded by a wrong association dropped).
 
 Each row keeps the figures that judge a run without ground truth (CONTRIBUTING.md §7) and,
@@ -33,7 +34,7 @@ import numpy as np
 from ..core.lie import inv_se3
 from ..core.metrics import altitude_ranges, ate
 from ..core.slam import SlamConfig, run_slam
-from ..core.slam.robust import gate_threshold, nis_distribution, truncated_mean
+from ..core.slam.robust import fit_student_t, gate_threshold, nis_distribution, truncated_mean
 from ..data.sim import twists_from_poses
 from .corrections import Corrections, measured_model
 from .diagnose import MotionModel
@@ -131,10 +132,12 @@ def _one_fix(corr: Corrections) -> list[tuple[str, Corrections]]:
     return out
 
 
-def ablation_steps(diagnosis, base: SlamConfig = REPORT, **overrides) -> list[AblationStep]:
+def ablation_steps(diagnosis, base: SlamConfig = REPORT, student_t=None,
+                   **overrides) -> list[AblationStep]:
     """The rows (module docstring), one change each: raw; each fix alone; all fixes; the
-    measured noise; + bias state; + Student-t update; + landmark health. ``overrides`` go
-    to every filter (e.g. ``max_age``)."""
+    measured noise; + bias state; + Student-t update; + landmark health. ``student_t``:
+    ``(σ_px, ν)`` of the Student-t rows (default: the measured σ_px and ν = 4; ``ablation``
+    fits them). ``overrides`` go to every filter (e.g. ``max_age``)."""
     corr, measured = measured_model(diagnosis, **overrides)
     base = replace(base, **overrides)
     none = Corrections()
@@ -147,7 +150,8 @@ def ablation_steps(diagnosis, base: SlamConfig = REPORT, **overrides) -> list[Ab
     bias = replace(noise, gyro_bias=True, bias_prior_std=measured.bias_prior_std,
                    bias_walk=measured.bias_walk)
     rows.append(AblationStep("+ bias state", corr, bias))
-    rob = replace(bias, robust="student-t")
+    s_t, nu = student_t if student_t is not None else (measured.sigma_px, 4.0)
+    rob = replace(bias, robust="student-t", sigma_px=float(s_t), robust_dof=float(nu))
     rows.append(AblationStep("+ Student-t update", corr, rob))
     rows.append(AblationStep("+ landmark health", corr, replace(rob, drop_p=0.01)))
     return rows
@@ -159,7 +163,8 @@ class AblationRow:
     the tested observations the gate accepted, the mean NIS of the accepted and the mean the
     filter's pixel model expects below its gate, the ATE (m; None without ground truth),
     the final gyro bias (total: the part taken off ω plus the state's) and its error
-    against ``bias_truth`` (rad/s; None without), the accepted NIS, the run time (s)."""
+    against ``bias_truth`` (rad/s; None without), the accepted NIS, the run time (s), the
+    filter that ran."""
 
     label: str
     altitude: float
@@ -172,6 +177,7 @@ class AblationRow:
     bias_error: np.ndarray | None
     nis: np.ndarray
     seconds: float
+    config: SlamConfig
 
 
 def _expected_nis(cfg: SlamConfig) -> float:
@@ -196,16 +202,23 @@ def run_row(ds, step: AblationStep, truth_bias=None, gt_poses=None) -> AblationR
                        float(np.mean(r.nis)) if len(r.nis) else float("nan"),
                        _expected_nis(step.config),
                        None if gt_poses is None else ate(r.poses, gt_poses).rmse,
-                       bias, err, np.asarray(r.nis), seconds)
+                       bias, err, np.asarray(r.nis), seconds, step.config)
 
 
 def ablation(ds, diagnosis, truth_bias=None, **overrides) -> list[AblationRow]:
-    """Every row of :func:`ablation_steps` on ``ds``; ``truth_bias`` (3,) scores the bias
-    (default: :func:`bias_truth` for a drive with ground truth)."""
+    """Every row of :func:`ablation_steps` on ``ds``, the Student-t rows with the σ_px and ν
+    that :func:`~vislam_lib.core.slam.robust.fit_student_t` fits to the accepted NIS of the
+    bias-state row; ``truth_bias`` (3,) scores the bias (default: :func:`bias_truth` for a
+    drive with ground truth)."""
     gt = ds.gt_poses
     if truth_bias is None and gt is not None:
         truth_bias = bias_truth(ds)
-    return [run_row(ds, s, truth_bias, gt) for s in ablation_steps(diagnosis, **overrides)]
+    steps = ablation_steps(diagnosis, **overrides)
+    rows = [run_row(ds, s, truth_bias, gt) for s in steps if s.config.robust is None]
+    gauss = next(s for s in steps if s.label == "+ bias state").config
+    scale, nu = fit_student_t(rows[-1].nis, gate_threshold(gauss))
+    steps = ablation_steps(diagnosis, student_t=(scale * gauss.sigma_px, nu), **overrides)
+    return rows + [run_row(ds, s, truth_bias, gt) for s in steps if s.config.robust]
 
 
 def table(rows: list[AblationRow]) -> str:
