@@ -1,11 +1,14 @@
 """Judge a run of the student version's pytest (called by .ci/student).
 
 usage: student_check.py stubs|solved STATUS OUTPUT_FILE STUDENT_DIR
+       student_check.py nbgrader 0 GRADEBOOK COURSE_DIR
 
 stubs:  pytest failed (status 1), every graded test failed, and every failure is either the
         stub of its own exercise or names the library exercise / earlier exercise it needs;
         no other kind of error (a crash, a missing module, a timeout) is allowed.
 solved: pytest passed (status 0) with every graded test passing.
+nbgrader: nbgrader autograde of the finished lessons gave every test (hidden ones
+        included) its full points.
 """
 
 import re
@@ -13,6 +16,22 @@ import sys
 from pathlib import Path
 
 mode, status, output, student = sys.argv[1], int(sys.argv[2]), Path(sys.argv[3]), sys.argv[4]
+if mode == "nbgrader":  # output is the gradebook: every autograded test at full points
+    from nbgrader.api import Gradebook
+
+    with Gradebook(f"sqlite:///{output}") as gb:
+        short = [f"{a.name}::{g.name} {g.auto_score}/{g.max_score}"
+                 for a in gb.assignments
+                 for nb in gb.find_submission(a.name, "done").notebooks
+                 for g in nb.grades if g.auto_score is not None and g.auto_score < g.max_score]
+        n = sum(1 for a in gb.assignments for nb in gb.find_submission(a.name, "done").notebooks
+                for g in nb.grades if g.auto_score is not None)
+    if short or not n:
+        print("student check (nbgrader): tests below full points with the solutions:\n  "
+              + "\n  ".join(short or ["(no autograded test at all)"]), file=sys.stderr)
+        sys.exit(1)
+    print(f"student check (nbgrader): {n} autograded tests (hidden ones included) at full points")
+    sys.exit(0)
 text = output.read_text(encoding="utf-8", errors="replace")
 summary = text.strip().splitlines()[-1] if text.strip() else ""
 

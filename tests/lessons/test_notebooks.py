@@ -260,3 +260,103 @@ def test_grade_cells_fail_on_the_student_version(name, tmp_path):
     for i, cell in enumerate(nb.cells[:first_solution]):
         assert not [o for o in cell.get("outputs", []) if o.output_type == "error"], \
             f"{name} cell {i} fails in the student version"
+
+
+# ------------------------------------------------------------------ exercises that teach
+# The conventions of CONTRIBUTING.md §9 "Exercises", checked on the lessons that follow them.
+# (Lessons 06 and 07 are being written to them: add them here when they do.)
+CONVENTIONS = [p for p in NOTEBOOKS if p.name[:2] in {"00", "01", "02", "03", "04", "05"}]
+HEADING = re.compile(r"^### (?:Library e|E)xercise (?P<n>[0-9.]+) — .+ "
+                     r"\((?P<pts>\d+) points?\)\s*$", re.M)
+DEFINED = re.compile(r"^def (\w+)\(", re.M)
+
+
+def _graded_code(nb):
+    return [c for c in nb.cells if _nbgrader(c).get("grade") and c.cell_type == "code"]
+
+
+@pytest.mark.parametrize("path", CONVENTIONS, ids=lambda p: p.name)
+def test_exercises_follow_the_conventions(path):
+    """At least three exercises, each headed with its points; every graded code cell ends with
+    hidden tests that open with a rubric."""
+    nb, name = _read(path), path.name
+    tests = _graded_code(nb)
+    assert len(tests) >= 3, f"{name}: needs at least three graded exercises, found {len(tests)}"
+    headings = [m for c in nb.cells if c.cell_type == "markdown"
+                for m in HEADING.finditer(c.source)]
+    points = sorted(float(m["pts"]) for m in headings)
+    assert points == sorted(float(_nbgrader(c)["points"]) for c in tests), \
+        f"{name}: the exercise headings' points {points} differ from the test cells' points"
+    for c in tests:
+        gid = _nbgrader(c)["grade_id"]
+        hidden = c.source.split("### BEGIN HIDDEN TESTS\n")
+        assert len(hidden) == 2 and "### END HIDDEN TESTS" in hidden[1], \
+            f"{name} {gid}: the test cell needs a hidden-test region"
+        assert hidden[1].startswith("# rubric: "), \
+            f"{name} {gid}: the hidden region must open with '# rubric:' lines"
+
+
+def test_no_exercise_repeats_another():
+    """No function is asked for twice in the series (one home per idea)."""
+    seen: dict[str, str] = {}
+    for path in CONVENTIONS:
+        for c in _read(path).cells:
+            if _nbgrader(c).get("solution"):
+                for fn in DEFINED.findall(c.source):
+                    assert fn not in seen, f"{fn} is asked for in {seen[fn]} and in {path.name}"
+                    seen[fn] = path.name
+
+
+# an answer that only calls the library, for exercises whose test needs only the lesson's
+# first cell: (lesson, exercise grade id, the cheating answer, the function it names)
+CHEATS = [
+    ("00_kalman_filter", "ex_steady_gain", "def steady_gain(Q, R):\n"
+     "    return kalman.kf_1d(np.zeros((3000, 1)), Q, np.array([R]))[2][-1][0]\n", "kf_1d"),
+    ("00_kalman_filter", "ex_fix_jacobian", "def range_bearing_jacobian(x, m):\n"
+     "    return kalman.range_bearing_jacobians(x, m)[0]\n", "range_bearing_jacobians"),
+    ("01_lie_algebra", "ex_inverse_jacobian", "def inverse_jacobian(T):\n"
+     "    return fd_jacobian(lambda d: lie.log_se3(lie.inv_se3(T) @ lie.inv_se3(T @ "
+     "lie.exp_se3(d))), np.zeros(6))\n", "fd_jacobian"),
+    ("01_lie_algebra", "ex_log_rotation", "def log_rotation(R):\n    return lie.log_so3(R)\n",
+     "log_so3"),
+    ("02_imu_prediction", "ex_lateral_variance",
+     "def lateral_variance(n, v, sigma_v, sigma_w, tau):\n"
+     "    u = np.tile([v, 0, 0, 0, 0, 0.0], (n + 1, 1))\n"
+     "    W = predict.motion_noise(sigma_v, sigma_w, tau)\n"
+     "    return predict.dead_reckoning(u, np.full(n, tau), W=W)[1][-1, 1, 1]\n", "dead_reckoning"),
+    ("05_evaluation_and_consistency", "ex_umeyama_se3", "def umeyama_se3(src, dst):\n"
+     "    return metrics.umeyama(src, dst)[:2]\n", "umeyama"),
+    ("05_evaluation_and_consistency", "ex_anees_band", "def anees_band(dof, runs, p=0.95):\n"
+     "    return metrics.nees_band(dof, runs, p)\n", "nees_band"),
+    ("05_evaluation_and_consistency", "ex_pose_nees", "def pose_nees(mu, Sigma, T_true):\n"
+     "    return float(metrics.nees(mu, Sigma, T_true))\n", "nees"),
+]
+
+
+def _exercise_cells(nb, gid):
+    """The lesson's first code cell, then the exercise's own code cells: from its heading to
+    its test cell (a given function to debug, the answer, the test)."""
+    i = next(k for k, c in enumerate(nb.cells) if _nbgrader(c).get("grade_id") == gid)
+    head = max(k for k, c in enumerate(nb.cells[:i])
+               if c.cell_type == "markdown" and HEADING.search(c.source))
+    end = next(k for k in range(i + 1, len(nb.cells)) if _nbgrader(nb.cells[k]).get("grade"))
+    code = [c for c in nb.cells[head + 1:end + 1] if c.cell_type == "code"]
+    return _code_cells(nb)[0].source, code, nb.cells[i]
+
+
+def _run(setup, cells, answer_cell, answer):
+    env: dict = {}
+    exec(compile(setup, "setup", "exec"), env)
+    for c in cells:
+        exec(compile(answer if c is answer_cell else c.source, "cell", "exec"), env)
+
+
+@pytest.mark.parametrize("lesson, gid, cheat, name", CHEATS,
+                         ids=[f"{c[0][:2]}-{c[1]}" for c in CHEATS])
+def test_an_answer_that_only_calls_the_library_fails(lesson, gid, cheat, name):
+    nb = _read(ROOT / "notebooks" / f"{lesson}.ipynb")
+    setup, cells, answer_cell = _exercise_cells(nb, gid)
+    _run(setup, cells, answer_cell, answer_cell.source)  # the real answer passes
+    with pytest.raises(AssertionError, match=rf"^exercise {gid} asks you to implement {name} "
+                       r"yourself \(vislam_lib\.[\w.]+ is switched off inside your \w+\)$"):
+        _run(setup, cells, answer_cell, cheat)
