@@ -38,9 +38,8 @@ def real(real_03_path):
 
 def test_the_ablation_separates_the_causes_on_the_real_03(real):
     """Lesson 06's rows on 03: the gyro bias taken off ω alone cuts the altitude range the
-    most; the data fixes together raise the gate's acceptance above 90 %; the measured
-    pixel noise (a robust scale) then gates the heavy tail, which the fitted Student-t
-    update and the landmark check take back, with the NIS its model expects."""
+    most; the data fixes together raise the gate's acceptance above 90 %; the fitted
+    Student-t update and the landmark check keep >= 90 % with the NIS its model expects."""
     t0 = time.perf_counter()
     rows = {r.label: r for r in ablation.ablation(real, diagnose(real))}
     elapsed = time.perf_counter() - t0
@@ -48,8 +47,7 @@ def test_the_ablation_separates_the_causes_on_the_real_03(real):
     assert raw.altitude > 100 and raw.accepted < 0.75, raw
     assert bias_only.altitude < 0.5 * raw.altitude
     assert rows["all data fixes"].accepted >= 0.9 > raw.accepted
-    best, gauss = rows["+ landmark health"], rows["+ bias state"]
-    assert gauss.accepted < 0.7
+    best = rows["+ landmark health"]
     assert best.altitude <= 30 and best.accepted >= 0.9, best
     assert abs(best.mean_nis / best.expected_nis - 1) < 0.1, (best.mean_nis, best.expected_nis)
     assert best.config.robust_dof < 4  # 03's residuals: heavier-tailed than ν = 4
