@@ -87,6 +87,16 @@ def test_run_with_a_saved_diagnosis_applies_the_same(no_truth, diagnosis_file, t
     assert model["config"]["bias_prior_std"] < 0.005
 
 
+def test_a_noise_flag_wins_over_the_measured_noise(no_truth, diagnosis_file, tmp_path):
+    code, text, err = call(["run", no_truth, "--out", tmp_path / "s", "--no-progress",
+                            "--model", diagnosis_file, "--sigma-px", "1.7"])
+    assert code == 0, err
+    model = json.loads((tmp_path / "s" / "summary.json").read_text())["model"]
+    assert model["config"]["sigma_px"] == 1.7 and "σ_px 1.7 px" in text
+    assert model["config"]["sigma_v"] == pytest.approx(
+        Diagnosis.from_json(diagnosis_file.read_text()).sigma_v.value[0], rel=0.5)
+
+
 def test_run_report_model_applies_nothing(no_truth, tmp_path):
     code, text, err = call(["run", no_truth, "--out", tmp_path / "r", "--no-progress",
                             "--model", "report"])

@@ -266,8 +266,9 @@ def test_real_03_findings(real):
     # 153 steps repeat the previous observations exactly: the camera "stands still"
     assert int(vo.repeated.sum()) == 153
     keep = ~vo.repeated[pairs.step]
-    # the right image's u is offset: true disparity = measured + c
-    assert 0.3 < vo.disparity_offset < 0.45
+    # the right image's u is offset: true disparity = measured + c (its value depends on the
+    # robust loss, CONTRIBUTING.md §7: 0.60 px with gross residuals cut, 0.39 px without)
+    assert 0.5 < vo.disparity_offset < 0.7
 
     def med(model, rows=slice(None)):
         return float(np.median(dg.reprojection_errors(pairs, ds, dg.relative_poses(ds, model))
@@ -288,9 +289,9 @@ def test_real_03_findings(real):
     assert e_best < med(S1) - 0.3 and e_best < med(dg.MotionModel(
         gyro_bias=fit.model.gyro_bias)) - 0.5  # both corrections matter
     assert med(fit.model, keep) < 2.0
-    # dead-reckoned altitude 264 m -> below 100 m
+    # dead-reckoned altitude 264 m -> about 100 m
     assert altitude_ranges(dg.dead_reckon(ds))[0] > 250
-    assert altitude_ranges(dg.dead_reckon(ds, fit.model))[0] < 100
+    assert altitude_ranges(dg.dead_reckon(ds, fit.model))[0] < 110
     # not supported: a velocity scale or a residual extrinsic rotation beyond ~1%
     full = dg.fit_motion_model(ds_c, vo, ("gyro_bias", "velocity_scale", "extrinsic_rotation"),
                                base=S1)

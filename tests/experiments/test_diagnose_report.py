@@ -109,7 +109,8 @@ def test_all_faults_together_are_found(faulty):
 def test_a_clean_drive_has_nothing_significant_and_its_noise_measured(clean):
     _, d = clean
     assert d.significant() == [], "\n".join(d.table())
-    for name, truth in (("sigma_px", NOISE["sigma_px"]), ("sigma_v", NOISE["sigma_v"]),
+    for name, truth in (("sigma_px", NOISE["sigma_px"]), ("sigma_px_gate", NOISE["sigma_px"]),
+                        ("sigma_v", NOISE["sigma_v"]),
                         ("sigma_w", NOISE["sigma_w"])):
         value = np.array(d.quantities()[name].value)
         assert np.all(np.abs(value / truth - 1) < 0.15), (name, value, truth)
@@ -126,6 +127,23 @@ def test_noise_is_measured_at_other_levels():
         err = np.abs(np.array(q.value) - value)
         assert np.all(err < 3 * np.array(q.sigma)), (name, q)
         assert np.all(err < 0.15 * value), (name, q)
+
+
+def test_heavy_tailed_pixels_get_a_wider_gate_scale():
+    """Student-t pixel noise (3 dof, scale 0.3 px): the median scale is the core's, the gate's
+    scale is wider, and the Gaussian filter takes the latter, a robust one the former. Wrong
+    associations (2 %) count for neither."""
+    ds = sim.simulate(n_steps=N_STEPS, seed=11, sigma_px=0.0, sigma_v=0.3, sigma_w=0.015)
+    ds.obs_z = ds.obs_z + 0.3 * np.random.default_rng(0).standard_t(3, size=ds.obs_z.shape)
+    d = diagnose(ds)
+    assert d.sigma_px_gate.value[0] > 1.25 * d.sigma_px.value[0]
+    _, cfg = corrections.measured_model(d)
+    _, robust = corrections.measured_model(d, robust="student-t")
+    assert cfg.sigma_px == d.sigma_px_gate.value[0] and robust.sigma_px == d.sigma_px.value[0]
+    d = diagnose(sim.simulate(n_steps=N_STEPS, seed=11, outlier_rate=0.02, **NOISE))
+    assert d.significant() == []
+    for q in (d.sigma_px, d.sigma_px_gate):
+        assert abs(q.value[0] / NOISE["sigma_px"] - 1) < 0.15, q
 
 
 def test_a_drifting_bias_is_called_drifting():
@@ -166,7 +184,8 @@ def test_measured_model_applies_only_what_is_significant(clean, faulty):
     corr0, cfg0 = corrections.measured_model(d0)
     assert not corr0.any and corr0.applied == []
     assert not cfg0.gyro_bias
-    assert cfg0.sigma_px == pytest.approx(d0.sigma_px.value[0])
+    assert cfg0.sigma_px == pytest.approx(d0.sigma_px_gate.value[0])
+    assert cfg0.sigma_px == pytest.approx(d0.sigma_px.value[0], rel=0.15)
 
     ds, d = faulty
     corr, cfg = corrections.measured_model(d)

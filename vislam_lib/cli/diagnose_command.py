@@ -103,8 +103,8 @@ def choose_model(args, ds, config, source):
     bias = {} if config.invariant else dict(gyro_bias=measured.gyro_bias,
                                             bias_prior_std=measured.bias_prior_std,
                                             bias_walk=measured.bias_walk)
-    config = replace(config, sigma_px=measured.sigma_px, sigma_v=measured.sigma_v,
-                     sigma_w=measured.sigma_w, **bias, **over)
+    config = replace(config, **{"sigma_px": measured.sigma_px, "sigma_v": measured.sigma_v,
+                                "sigma_w": measured.sigma_w, **bias, **over})
     lines = [f"vislam: {Path(str(source)).name}: the file's measured model"
              + ("" if kind == "measured" else f" (from {kind})") + ":"]
     lines += [f"  applied: {line}" for line in corr.applied] or ["  applied: no correction "

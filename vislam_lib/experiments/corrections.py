@@ -129,8 +129,10 @@ def measured_model(d: Diagnosis, **overrides) -> tuple[Corrections, SlamConfig]:
     there when the camera stood still, :attr:`Diagnosis.repeated_still`), the sample shift
     and the time offset, the gyro bias (its mean taken off ω; a bias state with the fit's 1σ
     as prior std, on when the bias or its drift is significant), the ω rotation, the velocity
-    scale, the residual extrinsic rotation and the disparity offset. The filter:
-    ``σ_px``, and σ_v, σ_ω as the rms of the three measured components. The bias random walk:
+    scale, the residual extrinsic rotation and the disparity offset. The filter: σ_px the
+    scale whose 95 % gate holds 95 % of the residuals (``sigma_px_gate``; the robust core
+    scale ``sigma_px`` when ``robust`` is among the overrides: a robust update weighs the
+    tail itself), and σ_v, σ_ω as the rms of the three measured components. The bias random walk:
     from the change between the quarters of the drive when it drifts
     (``q² = mean((Δb² - σ₁² - σ₂²)/Δt)``), else ``σ_b / √D`` (the bias may move by its 1σ over
     the drive). ``overrides`` go to the SlamConfig (e.g. ``max_age``)."""
@@ -163,7 +165,9 @@ def measured_model(d: Diagnosis, **overrides) -> tuple[Corrections, SlamConfig]:
                        if c.significant else 0.0,
                        hold_repeated=repeated == "hold", drop_repeated=repeated == "drop",
                        applied=lines)
-    cfg = dict(sigma_px=float(d.sigma_px.value[0]), sigma_v=_rms(d.sigma_v.value),
+    # a Gaussian filter gets the σ_px its gate needs, a robust one the core scale
+    s_px = d.sigma_px if overrides.get("robust") else d.sigma_px_gate
+    cfg = dict(sigma_px=float(s_px.value[0]), sigma_v=_rms(d.sigma_v.value),
                sigma_w=_rms(d.sigma_w.value))
     if d.gyro_bias.significant or d.gyro_bias_drift.significant:
         cfg.update(gyro_bias=True, bias_prior_std=_rms(d.gyro_bias.sigma),

@@ -21,6 +21,10 @@ from .pairs import FramePairs, frame_pairs
 
 __all__ = ["VisualOdometry", "visual_odometry", "with_disparity_offset", "span_errors"]
 
+#: from the second Gauss-Newton step on (at once from a given start D0), a correspondence
+#: beyond _CUT Huber thresholds counts for nothing
+_CUT, _CUT_AFTER = 4.0, 1
+
 #: the columns of ``K_s`` that ``z_k = K_s [a, b, 1, ρ]`` depends on through (a, b, ρ)
 _POINT_COLUMNS = [0, 1, 3]
 
@@ -80,8 +84,9 @@ def visual_odometry(ds: Dataset, pairs: FramePairs | None = None, D0=None, sigma
     ok = prob.has & (pairs.counts >= min_points)
     p = _inverse_depth_points(ds, pairs.z0)
     c = 0.0
-    for _ in range(iterations):
-        ne = _normal_equations(prob, _residuals(prob, D, p, c))
+    for it in range(iterations):
+        cut = None if it < _CUT_AFTER and D0 is None else prob.huber * _CUT
+        ne = _normal_equations(prob, _residuals(prob, D, p, c, cut))
         good = _well_conditioned(ne.S, ok)
         delta, dp, dc = _gauss_newton_step(prob, ne, good, estimate_disparity_offset)
         D = D @ exp_se3(delta)
@@ -89,7 +94,7 @@ def visual_odometry(ds: Dataset, pairs: FramePairs | None = None, D0=None, sigma
         c += dc
         if np.abs(delta[good]).max(initial=0.0) < 1e-9 and abs(dc) < 1e-6:
             break
-    ne = _normal_equations(prob, _residuals(prob, D, p, c))
+    ne = _normal_equations(prob, _residuals(prob, D, p, c, prob.huber * _CUT))
     ok = _well_conditioned(ne.S, ok)
     sigma_c = _offset_sigma(ne, ok, sigma_px, huber) if estimate_disparity_offset else np.nan
     n_k = pairs.counts[pairs.step]
@@ -181,8 +186,10 @@ def _inverse_depth_points(ds: Dataset, z0) -> np.ndarray:
                      (z0[:, 0] - z0[:, 2]) / (fsu * ds.b)], axis=1)
 
 
-def _residuals(prob: _TwoViewProblem, D, p, c) -> _Residuals:
-    """Residuals, Jacobians and Huber weights at relative poses D, points p and offset c."""
+def _residuals(prob: _TwoViewProblem, D, p, c, cut=None) -> _Residuals:
+    """Residuals, Jacobians and Huber weights at relative poses D, points p and offset c;
+    a correspondence beyond ``cut`` (whitened) gets weight ~0 (a wrong association: Huber's
+    bounded weight would still let thousands of them pull the global offset c)."""
     X, oTi, Ks = prob.X, prob.oTi, prob.Ks
     q0 = np.stack([p[:, 0], p[:, 1], np.ones(len(p)), p[:, 2]], axis=1)
     r0 = prob.pairs.z0 - q0 @ Ks.T
@@ -197,6 +204,8 @@ def _residuals(prob: _TwoViewProblem, D, p, c) -> _Residuals:
     J1d = -(A1 @ oTi) @ odot(s1)
     d = np.sqrt(np.sum(r0**2, 1) + np.sum(r1**2, 1)) / prob.sigma_px
     w = np.where(d <= prob.huber, 1.0, prob.huber / np.maximum(d, 1e-12))
+    if cut is not None:  # (a tiny weight keeps the point's own 3x3 block invertible)
+        w = np.where(d <= cut, w, 1e-9)
     return _Residuals(r0=r0, r1=r1, J1p=J1p, J1d=J1d, d=d, w=w)
 
 

@@ -69,6 +69,8 @@ SHIFTS = (-2, -1, 0, 1, 2)
 FIT_PARAMETERS = ("gyro_bias", "omega_rotation", "velocity_scale", "time_offset",
                   "extrinsic_rotation")
 _P3 = 0.0027  # the statistical test: p < 0.0027, |x| > 3σ for one component
+GATE_P = 0.95  # the share of residuals the filter's gate keeps (metrics.nis_gate)
+GROSS = 12.0  # whitened two-view residual norm beyond which the odometry counts a point for nothing
 #: the practical test: a fault matters when its effect exceeds this fraction of the noise
 #: of what it corrupts (it then adds more than 1 % to that error's variance)
 PRACTICAL = 0.1
@@ -139,6 +141,7 @@ class Diagnosis:
     disparity_offset: Quantity
     repeated_motion: Quantity
     sigma_px: Quantity
+    sigma_px_gate: Quantity
     sigma_v: Quantity
     sigma_w: Quantity
     notes: list = field(default_factory=list)
@@ -146,7 +149,7 @@ class Diagnosis:
     #: the fault quantities (a verdict matters), then the noise levels (always used)
     FAULTS = ("repeated_frames", "sample_shift", "time_offset", "gyro_bias", "gyro_bias_drift",
               "omega_rotation", "velocity_scale", "extrinsic_rotation", "disparity_offset")
-    NOISE = ("repeated_motion", "sigma_px", "sigma_v", "sigma_w")
+    NOISE = ("repeated_motion", "sigma_px", "sigma_px_gate", "sigma_v", "sigma_w")
 
     def quantities(self) -> dict:
         """{name: Quantity} in the order of the table."""
@@ -249,6 +252,7 @@ def diagnose(ds: Dataset, *, bootstrap: int = 20, rng=0) -> Diagnosis:
     if not 1 / 3 <= s_px <= 3.0:  # the Huber threshold is in units of σ_px: solve again
         vo = _odometry(ds, pairs, s_px, D0=vo.D, iterations=3)
         s_px, s_px_sigma = pixel_noise(vo)
+    s_gate, s_gate_sigma = pixel_noise(vo, GATE_P)
     tau = float(np.median(ds.tau))
     duration = ds.duration
     costs = shift_costs(ds, vo)
@@ -304,6 +308,8 @@ def diagnose(ds: Dataset, *, bootstrap: int = 20, rng=0) -> Diagnosis:
         repeated_motion=_noise(*repeated_motion(ds, pairs, rep_steps), "",
                                "stereo / twist motion over the 2 steps around a repeated frame"),
         sigma_px=_noise(s_px, s_px_sigma, "px", "robust scale of the two-view residuals"),
+        sigma_px_gate=_noise(s_gate, s_gate_sigma, "px", f"the σ whose {GATE_P:.0%} gate "
+                             f"holds {GATE_P:.0%} of the two-view residuals"),
         sigma_v=_noise(s_v, s_v_sig, "m/s", "spread of v about the visual v, minus its own"),
         sigma_w=_noise(s_w, s_w_sig, "rad/s", "spread of ω about the visual ω, minus its own"),
     )
@@ -390,18 +396,24 @@ def _extrinsic(ds: Dataset) -> dict:
 
 
 # ---------------------------------------------------------------- the pieces
-def pixel_noise(vo: VisualOdometry) -> tuple[float, float]:
+def pixel_noise(vo: VisualOdometry, p: float = 0.5) -> tuple[float, float]:
     """(σ_px, its 1σ) from the two-view residuals of ``vo``: each point of a pair has 8
     pixel residuals and 3 unknowns (and each pair 6 more), so its whitened squared norm is
-    ``σ²/σ_vo² · χ²_ν`` with ``ν = 5 - 6/n``; σ² is the median of ``d² σ_vo² / median(χ²_ν)``
-    (robust to the heavy tails of real pixels). Its 1σ: the median's, ``1.25 σ / √(2 n_eff)``."""
+    ``σ²/σ_vo² · χ²_ν`` with ``ν = 5 - 6/n``; σ² is the p-quantile of
+    ``d² σ_vo² / χ²_ν.ppf(p)``. p = 1/2 (the median) is robust to the heavy tails of real
+    pixels; p = 0.95 gives the σ whose 95 % gate holds 95 % of the residuals, the one a
+    Gaussian filter with that gate needs. Both agree on Gaussian pixels. Residuals beyond
+    :data:`GROSS` (the odometry's own cut: wrong associations) are left out. Its 1σ: the
+    quantile's, ``√(p(1-p)/n) / f(q)`` (f the density of the scaled χ²_5 at its p-quantile)."""
     d2, nu = vo.residual_d2, vo.residual_dof
-    use = np.isfinite(d2) & (nu > 0)
+    use = np.isfinite(d2) & (nu > 0) & (d2 <= GROSS**2)
     if not use.any():
         return float("nan"), float("nan")
-    s2 = vo.sigma_px**2 * d2[use] / chi2.median(nu[use])
-    s = float(np.sqrt(np.median(s2)))
-    return s, 1.25 * s / np.sqrt(2.0 * use.sum())
+    s2 = vo.sigma_px**2 * d2[use] / chi2.ppf(p, nu[use])
+    s = float(np.sqrt(np.quantile(s2, p)))
+    x = chi2.ppf(p, 5.0)
+    density = chi2.pdf(x, 5.0) * x / s**2  # of u = s² X / x at u = s²
+    return s, float(np.sqrt(p * (1 - p) / use.sum()) / density / (2 * s))
 
 
 def shift_costs(ds: Dataset, vo: VisualOdometry, shifts=SHIFTS) -> dict:
