@@ -37,7 +37,7 @@ def test_optimum_modes_write_every_output(tmp_path, small_file, small_ds, mode, 
         assert summary["lag_s"] == 0.5
     else:
         assert 0.5 < summary["cost_ratio"] < 2 and summary["iterations"] >= 1
-        assert summary["init"] == "smoother (1 s)" and summary["behind_camera"] == 0
+        assert summary["init"] == "msckf" and summary["behind_camera"] == 0
 
 
 @pytest.mark.parametrize("argv, message", [

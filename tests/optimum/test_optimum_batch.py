@@ -135,7 +135,7 @@ def test_batch_beats_the_filter_and_knows_its_error(drive):
 
 
 def test_dead_reckoning_start_and_bad_input(drive):
-    with pytest.raises(InputError, match="init must be one of smoother, dead-reckoning"):
+    with pytest.raises(InputError, match="init must be one of msckf, smoother, dead-reckoning"):
         batch_optimum(drive, init="ekf")
     short = subsample(drive, first=20)
     zero = dataclasses.replace(SlamConfig(), sigma_v=0.0, sigma_w=0.0)
@@ -157,11 +157,22 @@ def test_a_failed_smoother_start_tries_a_longer_lag_then_dead_reckoning(monkeypa
 
     ds = simulate(n_steps=30, seed=6)
     monkeypatch.setattr(batch_module, "fixed_lag_smoother", broken_below(2.0))
-    res = batch_optimum(ds, covariances=False)
+    res = batch_optimum(ds, covariances=False, init="smoother")
     assert res.stats["init"] == ("smoother (2 s); failed: lag 1 s: smoother, step 3: "
                                  "Indeterminate linear system")
     monkeypatch.setattr(batch_module, "fixed_lag_smoother", broken_below(10.0))
-    res = batch_optimum(ds, covariances=False)
+    res = batch_optimum(ds, covariances=False, init="smoother")
     assert res.stats["init"].startswith("dead-reckoning (the smoother failed: lag 1 s: ")
     assert res.stats["init"].count("Indeterminate") == 3
     assert 0.5 < res.stats["cost_ratio"] < 2
+
+
+def test_msckf_and_smoother_starts_reach_the_same_optimum():
+    """LM from the MSCKF's poses and triangulations (the default) and from the fixed-lag
+    smoother end at the same cost and poses on a short drive."""
+    ds = simulate(n_steps=80, seed=2)
+    a = batch_optimum(ds, covariances=False)
+    b = batch_optimum(ds, covariances=False, init="smoother")
+    assert a.stats["init"] == "msckf"
+    assert abs(a.stats["final_error"] - b.stats["final_error"]) < 1e-6 * b.stats["final_error"]
+    assert np.abs(a.poses[:, :3, 3] - b.poses[:, :3, 3]).max() < 1e-4

@@ -9,13 +9,17 @@ Where LM starts matters. From dead reckoning and first-sighting triangulation
 32.9 m, worse than dead reckoning. Measured on a 250-step drive (seed 7): early steps push
 some landmarks behind a camera, where GTSAM's stereo factor has a constant error and a zero
 Jacobian, so they never come back (20 such factors held 99.9 % of the final cost). So by
-default
-(``init="smoother"``) it starts from a fixed-lag smoother's pass over the drive
-(:func:`~.smoother.fixed_lag_smoother`, lag ``init_lags[0]`` s): the standard incremental
-initialization, after which LM converges in a few iterations. Where the smoother breaks
-down (GTSAM met an indeterminate system at 1 s on a 1000-step drive, seed 4, step 502, and
-went through at 2 s), the next lag of ``init_lags`` is tried; where all fail (the real 03,
-step 124), LM starts from dead reckoning. ``stats["init"]`` says which start, and why.
+default (``init="msckf"``) it starts from the invariant MSCKF's poses and its multi-view
+triangulations (:func:`~vislam_lib.core.slam.run_msckf`): a start within a few tenths of a
+metre of the optimum, after which LM converges in a few iterations. The alternative
+(``init="smoother"``) starts from a fixed-lag smoother's pass over the drive
+(:func:`~.smoother.fixed_lag_smoother`, lag ``init_lags[0]`` s), the standard incremental
+initialization; where the smoother breaks down (GTSAM met an indeterminate system at 1 s on
+a 1000-step drive, seed 4, step 502, and went through at 2 s), the next lag of ``init_lags``
+is tried; where all fail (the real 03, step 124), LM starts from dead reckoning. On
+1000-step default drives both starts reach the same optimum (seeds 3 and 4: ATE 0.483 and
+0.617 m, the same final cost to 0.1), the MSCKF start without the smoother's fallbacks.
+``stats["init"]`` says which start, and why.
 """
 
 from __future__ import annotations
@@ -27,13 +31,13 @@ import numpy as np
 
 from ..core.errors import FilterHealthError, InputError
 from ..core.predict import dead_reckoning
-from ..core.slam import SlamConfig, SlamResult
+from ..core.slam import SlamConfig, SlamResult, run_msckf
 from .graph import DriveGraph, L, X, camera_points, reprojection_errors, to_our_cov
 from .smoother import fixed_lag_smoother, gtsam_message
 
 __all__ = ["INITS", "batch_optimum", "build_batch_graph", "read_estimate", "pose_marginals"]
 
-INITS = ("smoother", "dead-reckoning")
+INITS = ("msckf", "smoother", "dead-reckoning")
 
 
 def build_batch_graph(ds, config: SlamConfig | None = None, guess=None, T0=None):
@@ -69,7 +73,7 @@ def pose_marginals(graph, values, n_steps: int) -> np.ndarray:
     return np.stack([to_our_cov(marginals.marginalCovariance(X(t))) for t in range(n_steps)])
 
 
-def batch_optimum(ds, config: SlamConfig | None = None, *, T0=None, init: str = "smoother",
+def batch_optimum(ds, config: SlamConfig | None = None, *, T0=None, init: str = "msckf",
                   init_lags=(1.0, 2.0, 4.0), covariances: bool = True, max_iterations: int = 100,
                   relative_tol: float = 1e-6, absolute_tol: float = 1e-6) -> SlamResult:
     """Optimize the whole drive of ``ds`` with the noise of ``config`` (the filter's).
@@ -88,7 +92,10 @@ def batch_optimum(ds, config: SlamConfig | None = None, *, T0=None, init: str = 
     config = config or SlamConfig()
     start = time.perf_counter()
     guess = lm0 = None
-    if init == "smoother":
+    if init == "msckf":  # the filter's poses and its multi-view triangulations
+        first = run_msckf(ds, config, T0=T0)
+        guess, lm0 = first.poses, first.landmarks
+    elif init == "smoother":
         failed = []
         for lag in init_lags:
             try:
@@ -105,7 +112,7 @@ def batch_optimum(ds, config: SlamConfig | None = None, *, T0=None, init: str = 
     graph, values, builder = build_batch_graph(ds, config, guess, T0)
     T, known = ds.n_steps, builder.known
     if lm0 is not None:  # the same landmarks enter: the limits look at the pixels only
-        for j in np.flatnonzero(known):
+        for j in np.flatnonzero(known & np.isfinite(lm0[:, 0])):
             values.update(L(int(j)), gtsam.Point3(lm0[j]))
     params = gtsam.LevenbergMarquardtParams()
     params.setMaxIterations(int(max_iterations))
