@@ -5,13 +5,14 @@ update, the fast filter against the dense one with it, and its effect on accurac
 import numpy as np
 import pytest
 
-from vislam_lib.core.camera import observe, stereo_matrix
+from vislam_lib.core.camera import dpi_dq, observe, stereo_matrix
 from vislam_lib.core.lie import exp_se3
 from vislam_lib.core.metrics import ate, nees
 from vislam_lib.core.numdiff import fd_jacobian
 from vislam_lib.core.slam import SlamConfig, run_slam, run_slam_dense
 from vislam_lib.core.slam.models import StandardEKF
 from vislam_lib.core.slam.second_order import (
+    point_jacobians,
     projection_hessians,
     second_order_noise,
     second_order_shift,
@@ -144,3 +145,14 @@ def test_second_order_noise_makes_the_invariant_filter_more_accurate_and_consist
     n1 = nees(first.poses, first.pose_covs, ds.gt_poses).mean()
     n2 = nees(second.poses, second.pose_covs, ds.gt_poses).mean()
     assert n2 < 0.9 * n1  # measured 49.8 -> 40.3 (still far above 6: see lesson 07)
+
+
+def test_point_jacobians_are_the_observation_jacobians_before_the_projection():
+    rng = np.random.default_rng(5)
+    m = _points(rng)
+    obs = observe(K_S, CAM_T_IMU, POSE, m)
+    Qp, Qm = point_jacobians(CAM_T_IMU, POSE, obs.q)
+    A = (K_S @ dpi_dq(obs.q))[:, :, :3]  # dz/dq over (x, y, z); q₄ = 1 does not move
+    assert np.allclose(A @ Qp, obs.H_pose) and np.allclose(A @ Qm, obs.H_map)
+    num = fd_jacobian(lambda x: observe(K_S, CAM_T_IMU, POSE, x[None]).q[0, :3], m[0])
+    assert np.allclose(Qm[0], num, atol=1e-7)

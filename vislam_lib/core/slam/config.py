@@ -50,9 +50,10 @@ class SlamConfig:
         gated, so one wrong association would otherwise reject all later correct ones).
         None: never.
     second_order: the truncated second-order filter (:mod:`.second_order`): add to each
-        observation's V the term ``ΔVₐᵦ = ½ tr(∇²zₐ Σ_m ∇²zᵦ Σ_m)`` of its landmark's own
-        covariance and shift its predicted pixels by ``½ tr(∇²zₐ Σ_m)``: the scatter and
-        bias a linearized update leaves out where the projection curves (far depths).
+        observation's V the term ``ΔVₐᵦ = ½ tr(∇²zₐ Σ_q ∇²zᵦ Σ_q)`` of its optical point's
+        covariance (pose and landmark jointly) and shift its predicted pixels by
+        ``½ tr(∇²zₐ Σ_q)``: the scatter and bias a linearized update leaves out where the
+        projection curves (far depths).
     blas_threads: BLAS threads during the run. The matrices of one step are small
         (N ≈ 400), where a second thread costs more in synchronisation than it gives:
         one thread runs the real 03 about 5x faster on a 2-core machine. None: leave as is."""

@@ -14,7 +14,7 @@ from ..lie import adjoint, exp_se3
 from ..predict import check_motion
 from .config import SlamConfig, SlamResult, step_noises
 from .robust import gate_threshold, weight_function
-from .second_order import projection_hessians, second_order_noise, second_order_shift
+from .second_order import pi_hessians, point_jacobians, second_order_noise, second_order_shift
 
 __all__ = ["run_slam_dense", "dense_joint_predict", "dense_joint_update", "dense_add_landmarks"]
 
@@ -34,8 +34,8 @@ def dense_joint_update(mu, x, Sigma, ids, z, K_s, cam_T_imu, V, gate, weigh=None
     """Gate and update with observations z (k, 4) of the initialized landmarks ids (k,):
     x (3M,) the stacked landmarks; ``weigh`` (NIS -> w, ``core.slam.robust``) makes the
     noise of accepted observation i ``V / wᵢ``; ``second_order`` adds to V the term
-    ``½ tr(∇²zₐ Σ_m ∇²zᵦ Σ_m)`` of each landmark's block Σ_m and shifts the predicted pixels
-    by ``½ tr(∇²zₐ Σ_m)`` (``core.slam.second_order``).
+    ``½ tr(∇²zₐ Σ_q ∇²zᵦ Σ_q)`` of each optical point's covariance Σ_q and shifts the
+    predicted pixels by ``½ tr(∇²zₐ Σ_q)`` (``core.slam.second_order``).
     Returns (μ, x, Σ, NIS of the accepted)."""
     N = Sigma.shape[0]
     obs = observe(K_s, cam_T_imu, mu, x.reshape(-1, 3)[ids])
@@ -45,11 +45,16 @@ def dense_joint_update(mu, x, Sigma, ids, z, K_s, cam_T_imu, V, gate, weigh=None
     for i, j in enumerate(ids):
         H_all[i, :, 6 + 3 * j:9 + 3 * j] = obs.H_map[i]
     Vi = np.repeat(np.asarray(V, dtype=float)[None], len(ids), axis=0)
-    if second_order:
-        blocks = np.array([Sigma[6 + 3 * j:9 + 3 * j, 6 + 3 * j:9 + 3 * j] for j in ids])
-        Hz = projection_hessians(K_s, cam_T_imu, mu, obs.q)
-        Vi += second_order_noise(Hz, blocks)
-        r = r - second_order_shift(Hz, blocks)
+    if second_order:  # Σ_q = Q Σ Qᵀ with the full rows Q = ∂q/∂x of each optical point
+        Qp, Qm = point_jacobians(cam_T_imu, mu, obs.q)
+        Q = np.zeros((len(ids), 3, N))
+        Q[:, :, :6] = Qp
+        for i, j in enumerate(ids):
+            Q[i, :, 6 + 3 * j:9 + 3 * j] = Qm[i]
+        Sq = Q @ Sigma @ np.swapaxes(Q, 1, 2)
+        Hz = pi_hessians(K_s, obs.q)
+        Vi += second_order_noise(Hz, Sq)
+        r = r - second_order_shift(Hz, Sq)
     Si = H_all @ Sigma @ np.swapaxes(H_all, 1, 2) + Vi
     nis = np.einsum("ki,ki->k", r, np.linalg.solve(Si, r[..., None])[..., 0])
     ok = obs.q[:, 2] > 0
