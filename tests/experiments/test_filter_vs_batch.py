@@ -17,8 +17,8 @@ def drive():
 
 
 def test_the_registry_holds_the_lessons_estimators():
-    assert list(ESTIMATORS) == ["dead reckoning", "EKF", "invariant EKF", "smoother (1 s)",
-                                "batch optimum"]
+    assert list(ESTIMATORS) == ["dead reckoning", "EKF", "invariant EKF", "invariant MSCKF",
+                                "smoother (1 s)", "batch optimum"]
 
 
 def test_compare_measures_each_estimator(drive):

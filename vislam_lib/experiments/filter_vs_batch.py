@@ -42,7 +42,7 @@ from ..core.errors import InputError, MetricsError
 from ..core.lie import inv_se3
 from ..core.metrics import ate, nees
 from ..core.predict import dead_reckoning
-from ..core.slam import SlamConfig, run_slam, step_noises
+from ..core.slam import SlamConfig, run_msckf, run_slam, step_noises
 from ..optimum import batch_optimum, fixed_lag_smoother
 
 __all__ = ["Row", "ESTIMATORS", "compare", "smoother_estimator", "table", "mean_nees",
@@ -85,6 +85,7 @@ ESTIMATORS: dict[str, Callable] = {
     "dead reckoning": _dead_reckoning,
     "EKF": _slam,
     "invariant EKF": partial(_slam, invariant=True),
+    "invariant MSCKF": partial(_optimum, run_msckf),
     "smoother (1 s)": smoother_estimator(1.0),
     "batch optimum": partial(_optimum, batch_optimum),
 }
