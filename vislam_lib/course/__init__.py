@@ -15,6 +15,8 @@ Modules (the conventions they implement are in ``CONTRIBUTING.md`` §9):
   course folder (``source/<lesson>/``, ``nbgrader_config.py``).
 - :mod:`~vislam_lib.course.grading`: the autograder helper, shipped verbatim as the
   student tree's ``tests/grading.py``.
+- :mod:`~vislam_lib.course.own_work`: ``implement_yourself``, the library functions an
+  exercise re-implements switched off for the student's answer during its test.
 - :mod:`~vislam_lib.course.execute`: re-execute lessons with nbclient (``vislam execute``).
 - ``templates/``: files shipped as they are: the student ``tests/conftest.py`` and
   ``tests/test_exercises.py``, and the course's ``nbgrader_config.py``.
