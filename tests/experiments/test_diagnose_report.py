@@ -137,11 +137,15 @@ def test_heavy_tailed_pixels_get_a_wider_gate_scale():
     ds.obs_z = ds.obs_z + 0.3 * np.random.default_rng(0).standard_t(3, size=ds.obs_z.shape)
     d = diagnose(ds)
     assert d.sigma_px_gate.value[0] > 1.25 * d.sigma_px.value[0]
-    _, cfg = corrections.measured_model(d)
-    _, robust = corrections.measured_model(d, robust="student-t")
-    assert cfg.sigma_px == d.sigma_px_gate.value[0] and robust.sigma_px == d.sigma_px.value[0]
+    assert corrections.heavy_tailed(d)
+    corr, chosen = corrections.measured_model(d)  # heavy tails: a Student-t update, core scale
+    assert chosen.robust == "student-t" and chosen.sigma_px == d.sigma_px.value[0]
+    assert any("heavy-tailed" in line for line in corr.applied)
+    _, cfg = corrections.measured_model(d, robust=None)
+    assert cfg.sigma_px == d.sigma_px_gate.value[0] and cfg.robust is None
     d = diagnose(sim.simulate(n_steps=N_STEPS, seed=11, outlier_rate=0.02, **NOISE))
-    assert d.significant() == []
+    assert d.significant() == [] and not corrections.heavy_tailed(d)
+    assert corrections.measured_model(d)[1].robust is None
     for q in (d.sigma_px, d.sigma_px_gate):
         assert abs(q.value[0] / NOISE["sigma_px"] - 1) < 0.15, q
 

@@ -104,21 +104,22 @@ def choose_model(args, ds, config, source):
                                             bias_prior_std=measured.bias_prior_std,
                                             bias_walk=measured.bias_walk)
     config = replace(config, **{"sigma_px": measured.sigma_px, "sigma_v": measured.sigma_v,
-                                "sigma_w": measured.sigma_w, **bias, **over})
+                                "sigma_w": measured.sigma_w, "robust": measured.robust,
+                                **bias, **over})
     lines = [f"vislam: {Path(str(source)).name}: the file's measured model"
              + ("" if kind == "measured" else f" (from {kind})") + ":"]
     lines += [f"  applied: {line}" for line in corr.applied] or ["  applied: no correction "
                                                                   "(none is significant)"]
     lines.append(f"  filter: {_noise_line(config)}")
     if measured.gyro_bias and config.invariant:
-        lines.append("  (no bias state: the invariant EKF has none; the bias mean is taken off "
-                     "ω all the same)")
+        lines.append("  (no bias state: the MSCKF and the invariant EKF have none; the bias "
+                     "mean is taken off ω all the same)")
     record = {"kind": "measured" if kind == "measured" else "diagnosis-file",
               "source": None if kind == "measured" else str(kind),
               "applied": list(corr.applied), "corrections": corr.as_dict(),
               "config": {k: getattr(config, k) for k in (
                   "sigma_px", "sigma_v", "sigma_w", "gyro_bias", "bias_prior_std",
-                  "bias_walk")},
+                  "bias_walk", "robust")},
               "diagnosis": d.to_dict()}
     return corr.apply(ds), config, record, lines
 
@@ -129,6 +130,8 @@ def _noise_line(cfg) -> str:
     if cfg.gyro_bias:
         line += (f"; gyro-bias state, prior std {cfg.bias_prior_std:.2g} rad/s, random walk "
                  f"{cfg.bias_walk:.2g} rad/s/√s")
+    if cfg.robust:
+        line += f"; {cfg.robust} update"
     return line
 
 

@@ -32,7 +32,8 @@ from .diagnose import (
     with_disparity_offset,
 )
 
-__all__ = ["REPEATED", "repeated_steps", "correct_course_data", "Corrections", "measured_model"]
+__all__ = ["REPEATED", "repeated_steps", "correct_course_data", "Corrections", "measured_model",
+           "heavy_tailed"]
 
 
 def repeated_steps(ds: Dataset) -> np.ndarray:
@@ -132,7 +133,9 @@ def measured_model(d: Diagnosis, **overrides) -> tuple[Corrections, SlamConfig]:
     scale, the residual extrinsic rotation and the disparity offset. The filter: σ_px the
     scale whose 95 % gate holds 95 % of the residuals (``sigma_px_gate``; the robust core
     scale ``sigma_px`` when ``robust`` is among the overrides: a robust update weighs the
-    tail itself), and σ_v, σ_ω as the rms of the three measured components. The bias random walk:
+    tail itself; a Student-t update is chosen when the pixels are heavy-tailed,
+    :func:`heavy_tailed`), and σ_v, σ_ω as the rms of the three measured components. The
+    bias random walk:
     from the change between the quarters of the drive when it drifts
     (``q² = mean((Δb² - σ₁² - σ₂²)/Δt)``), else ``σ_b / √D`` (the bias may move by its 1σ over
     the drive). ``overrides`` go to the SlamConfig (e.g. ``max_age``)."""
@@ -165,6 +168,10 @@ def measured_model(d: Diagnosis, **overrides) -> tuple[Corrections, SlamConfig]:
                        if c.significant else 0.0,
                        hold_repeated=repeated == "hold", drop_repeated=repeated == "drop",
                        applied=lines)
+    if "robust" not in overrides and heavy_tailed(d):
+        overrides = {**overrides, "robust": "student-t"}
+        lines.append(f"heavy-tailed pixels (the gate needs σ_px {d.sigma_px_gate.value[0]:.3g}, "
+                     f"their core scale is {d.sigma_px.value[0]:.3g} px): a Student-t update")
     # a Gaussian filter gets the σ_px its gate needs, a robust one the core scale
     s_px = d.sigma_px if overrides.get("robust") else d.sigma_px_gate
     cfg = dict(sigma_px=float(s_px.value[0]), sigma_v=_rms(d.sigma_v.value),
@@ -173,6 +180,16 @@ def measured_model(d: Diagnosis, **overrides) -> tuple[Corrections, SlamConfig]:
         cfg.update(gyro_bias=True, bias_prior_std=_rms(d.gyro_bias.sigma),
                    bias_walk=_bias_walk(d))
     return corr, SlamConfig(**{**cfg, **overrides})
+
+
+def heavy_tailed(d: Diagnosis) -> bool:
+    """Are the pixel residuals heavier-tailed than a Gaussian? For a Gaussian the scale whose
+    95 % gate holds 95 % of them (``sigma_px_gate``) equals their median scale
+    (``sigma_px``); heavy tails make it larger. The verdict of the diagnosis's other
+    quantities: beyond 3σ of the difference, and by more than a tenth of the scale."""
+    g, m = d.sigma_px_gate, d.sigma_px
+    diff = g.value[0] - m.value[0]
+    return bool(diff > 3 * np.hypot(g.sigma[0], m.sigma[0]) and diff > 0.1 * m.value[0])
 
 
 def _parameter(name, value):
