@@ -8,8 +8,8 @@ EKF once per row of :func:`ablation_steps`:
 3. all of them together, same filter;
 4. then the filter's noise levels as measured on the file (σ_px, σ_v, σ_ω);
 5. then a gyro-bias state (prior from the measurement);
-6. then the robust (Student-t) update, its scale and ν fitted to the accepted NIS of row 5
-   (``robust.fit_student_t``: a measurement on the file, not a constant);
+6. then the robust (Student-t) update, its scale and ν measured on the file
+   (:func:`fit_pixel_model`: fitted to the accepted NIS of its own runs, a few rounds);
 7. then the landmark health check (landmarks seeded by a wrong association dropped).
 
 Each row keeps the figures that judge a run without ground truth (CONTRIBUTING.md §7) and,
@@ -41,6 +41,7 @@ from .diagnose import MotionModel
 
 __all__ = ["REPORT", "stand_still_repeats", "save_older_year",
            "bias_truth", "AblationStep", "AblationRow", "ablation_steps", "run_row",
+           "fit_pixel_model", "FIT_ROUNDS",
            "ablation", "table"]
 
 REPORT = SlamConfig(sigma_px=2.0, sigma_v=0.1, sigma_w=0.01)
@@ -136,9 +137,9 @@ def ablation_steps(diagnosis, base: SlamConfig = REPORT, student_t=None,
                    **overrides) -> list[AblationStep]:
     """The rows (module docstring), one change each: raw; each fix alone; all fixes; the
     measured noise; + bias state; + Student-t update; + landmark health. ``student_t``:
-    ``(σ_px, ν)`` of the Student-t rows (default: the measured σ_px and ν = 4; ``ablation``
-    fits them). ``overrides`` go to every filter (e.g. ``max_age``)."""
-    corr, measured = measured_model(diagnosis, **overrides)
+    ``(σ_px, ν)`` of the Student-t rows (default: the measured core scale of the pixels and
+    ν = 4; ``ablation`` fits them). ``overrides`` go to every filter (e.g. ``max_age``)."""
+    corr, measured = measured_model(diagnosis, **{**overrides, "robust": None})  # Gaussian
     base = replace(base, **overrides)
     none = Corrections()
     rows = [AblationStep("raw data, report's filter", none, base)]
@@ -150,7 +151,10 @@ def ablation_steps(diagnosis, base: SlamConfig = REPORT, student_t=None,
     bias = replace(noise, gyro_bias=True, bias_prior_std=measured.bias_prior_std,
                    bias_walk=measured.bias_walk)
     rows.append(AblationStep("+ bias state", corr, bias))
-    s_t, nu = student_t if student_t is not None else (measured.sigma_px, 4.0)
+    if student_t is None:
+        core = measured_model(diagnosis, **{**overrides, "robust": "student-t"})[1]
+        student_t = (core.sigma_px, 4.0)
+    s_t, nu = student_t
     rob = replace(bias, robust="student-t", sigma_px=float(s_t), robust_dof=float(nu))
     rows.append(AblationStep("+ Student-t update", corr, rob))
     rows.append(AblationStep("+ landmark health", corr, replace(rob, drop_p=0.01)))
@@ -205,20 +209,35 @@ def run_row(ds, step: AblationStep, truth_bias=None, gt_poses=None) -> AblationR
                        bias, err, np.asarray(r.nis), seconds, step.config)
 
 
+FIT_ROUNDS = 3
+"""Rounds of :func:`fit_pixel_model`: measured on a simulated drive (Student-t pixels, ν = 3)
+and the real 03, the mean NIS is within 2 % (sim) and 6 % (03) of its law's after three."""
+
+
+def fit_pixel_model(ds, step: AblationStep, rounds: int = FIT_ROUNDS) -> SlamConfig:
+    """The Student-t filter of ``step`` with its pixel scale and ν measured on ``ds``: run it,
+    fit ``robust.fit_student_t`` to its accepted NIS (below its own gate), take the fitted
+    σ_px and ν, and repeat ``rounds`` times (the NIS depend on the model they are computed
+    with: the fit converges to the model whose own NIS it explains)."""
+    d, cfg = step.corrections.apply(ds), step.config
+    for _ in range(rounds):
+        r = run_slam(d, cfg, T0=np.eye(4))
+        s, nu = fit_student_t(r.nis, gate_threshold(cfg))
+        cfg = replace(cfg, sigma_px=cfg.sigma_px * s, robust_dof=nu)
+    return cfg
+
+
 def ablation(ds, diagnosis, truth_bias=None, **overrides) -> list[AblationRow]:
     """Every row of :func:`ablation_steps` on ``ds``, the Student-t rows with the σ_px and ν
-    that :func:`~vislam_lib.core.slam.robust.fit_student_t` fits to the accepted NIS of the
-    bias-state row; ``truth_bias`` (3,) scores the bias (default: :func:`bias_truth` for a
-    drive with ground truth)."""
+    of :func:`fit_pixel_model`; ``truth_bias`` (3,) scores the bias (default:
+    :func:`bias_truth` for a drive with ground truth)."""
     gt = ds.gt_poses
     if truth_bias is None and gt is not None:
         truth_bias = bias_truth(ds)
-    steps = ablation_steps(diagnosis, **overrides)
-    rows = [run_row(ds, s, truth_bias, gt) for s in steps if s.config.robust is None]
-    gauss = next(s for s in steps if s.label == "+ bias state").config
-    scale, nu = fit_student_t(rows[-1].nis, gate_threshold(gauss))
-    steps = ablation_steps(diagnosis, student_t=(scale * gauss.sigma_px, nu), **overrides)
-    return rows + [run_row(ds, s, truth_bias, gt) for s in steps if s.config.robust]
+    start = next(s for s in ablation_steps(diagnosis, **overrides) if s.config.robust)
+    cfg = fit_pixel_model(ds, start)
+    steps = ablation_steps(diagnosis, student_t=(cfg.sigma_px, cfg.robust_dof), **overrides)
+    return [run_row(ds, s, truth_bias, gt) for s in steps]
 
 
 def table(rows: list[AblationRow]) -> str:

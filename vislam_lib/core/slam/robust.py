@@ -36,6 +36,7 @@ __all__ = ["ROBUST_MODELS", "weights", "weight_function", "nis_distribution", "f
 
 ROBUST_MODELS = ("student-t", "huber")
 _D = 4  # dimension of one stereo residual
+NU_MAX = 1000.0  # the largest ν fit_student_t returns: 4 F(4, 1000) is χ²₄ within 0.4 %
 
 
 def weights(nis, kind: str, param: float, d: int = _D) -> np.ndarray:
@@ -105,7 +106,8 @@ def fit_student_t(nis, gate: float | None, d: int = _D) -> tuple[float, float]:
     and accepted below ``gate``: ``(s, ν)`` with the model's V = s² V_nominal, by maximum
     likelihood of the truncated law (``NIS / s²`` follows ``d F(d, ν)`` below
     ``gate / s²``; log-likelihood ``Σ log f_ν(NISᵢ/s²) - n log s² - n log F_ν(gate/s²)``).
-    Neglects ``H Σ Hᵀ`` against V, as :func:`nis_distribution` does."""
+    Neglects ``H Σ Hᵀ`` against V, as :func:`nis_distribution` does. ν is kept in
+    [0.5, ``NU_MAX``]: Gaussian residuals drive it to the upper end."""
     from scipy.optimize import minimize
 
     x = np.asarray(nis, dtype=float)
@@ -118,7 +120,9 @@ def fit_student_t(nis, gate: float | None, d: int = _D) -> tuple[float, float]:
         law = stats.f(d, nu, scale=d)
         return -(law.logpdf(c * x).sum() + len(x) * np.log(c) - len(x) * law.logcdf(c * top))
 
-    c, nu = np.exp(minimize(nll, [0.0, np.log(4.0)], method="Nelder-Mead",
+    start = [np.log(stats.chi2.median(d) / np.median(x)), np.log(4.0)]
+    c, nu = np.exp(minimize(nll, start, method="Nelder-Mead",
+                            bounds=[(-10.0, 10.0), (np.log(0.5), np.log(NU_MAX))],
                             options={"xatol": 1e-4, "fatol": 1e-6}).x)
     return float(1.0 / np.sqrt(c)), float(nu)
 
