@@ -10,8 +10,8 @@ import numpy as np
 from scipy.linalg import block_diag
 
 from ..camera import landmark_from_stereo, observe
-from ..lie import adjoint, exp_se3
-from ..predict import check_motion
+from ..lie import exp_se3
+from ..predict import check_motion, error_transition
 from .config import SlamConfig, SlamResult, step_noises
 from .robust import gate_threshold, weight_function
 from .second_order import pi_hessians, point_jacobians, second_order_noise, second_order_shift
@@ -23,7 +23,7 @@ def dense_joint_predict(mu, Sigma, u, tau: float, W):
     """``μ exp(τ u^)`` and ``F Σ Fᵀ + W`` with the full (N, N) ``F = diag(Ad(exp(-τ u^)), I)``."""
     N = Sigma.shape[0]
     F = np.eye(N)
-    F[:6, :6] = adjoint(exp_se3(-tau * u))
+    F[:6, :6] = error_transition(u, tau)
     Wf = np.zeros((N, N))
     Wf[:6, :6] = W
     return mu @ exp_se3(tau * u), F @ Sigma @ F.T + Wf

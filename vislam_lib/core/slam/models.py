@@ -20,7 +20,7 @@ import numpy as np
 
 from ..errors import InputError
 from ..lie import adjoint, exp_se3, exp_so3, hat, inv_se3, left_jacobian_so3
-from ..predict import gyro_bias_jacobian
+from ..predict import error_transition, gyro_bias_jacobian
 from .state import JointState
 
 __all__ = ["StandardEKF", "GyroBiasEKF", "InvariantEKF", "error_model"]
@@ -40,7 +40,7 @@ class StandardEKF:
 
     def transition_rows(self, st: JointState, u, tau) -> np.ndarray:
         """(6, k): rows of the error-state transition that change (k = 6 here)."""
-        return adjoint(exp_se3(-tau * u))
+        return error_transition(u, tau)
 
     def propagate(self, st: JointState, u, tau, W, Qb=None) -> None:
         """``μ ← μ exp(τ u^)``; ``Σ[:6] ← A Σ[:k]``, ``Σ[:, :6] ← Σ[:, :k] Aᵀ``, ``+ W``."""
@@ -96,7 +96,7 @@ class GyroBiasEKF(StandardEKF):
 
     def transition_rows(self, st: JointState, u, tau) -> np.ndarray:
         """(6, 9): ``[F, G]``, rows 0:6 of the transition of ``[ξ; δb]``."""
-        return np.hstack([adjoint(exp_se3(-tau * u)), gyro_bias_jacobian(u, tau)])
+        return np.hstack([error_transition(u, tau), gyro_bias_jacobian(u, tau)])
 
     def add_block_noise(self, st: JointState, Qb) -> None:
         st.Sigma[6:9, 6:9] += Qb * np.eye(3)
