@@ -265,7 +265,7 @@ def test_grade_cells_fail_on_the_student_version(name, tmp_path):
 # ------------------------------------------------------------------ exercises that teach
 # The conventions of CONTRIBUTING.md §9 "Exercises", checked on the lessons that follow them.
 # (Lessons 06 and 07 are being written to them: add them here when they do.)
-CONVENTIONS = [p for p in NOTEBOOKS if p.name[:2] in {"00", "01", "02", "03", "04", "05"}]
+CONVENTIONS = NOTEBOOKS  # every lesson follows CONTRIBUTING.md §9's exercise conventions
 HEADING = re.compile(r"^### (?:Library e|E)xercise (?P<n>[0-9.]+) — .+ "
                      r"\((?P<pts>\d+) points?\)\s*$", re.M)
 DEFINED = re.compile(r"^def (\w+)\(", re.M)
