@@ -46,6 +46,7 @@ import numpy as np
 from threadpoolctl import threadpool_info, threadpool_limits
 
 from vislam_lib.core import slam
+from vislam_lib.core.errors import FilterHealthError
 from vislam_lib.data import DataError, load, subsample
 from vislam_lib.data.lesson_sets import load_lesson
 from vislam_lib.experiments.update_cost import syrk_seconds, update_cost
@@ -199,7 +200,11 @@ def estimator_times(ds, cfg, target: float) -> dict:
                      ("smoother (1 s lag)", lambda: fixed_lag_smoother(ds, cfg, lag=1.0)),
                      ("batch", lambda: batch_optimum(ds, cfg))]:
         t = time.perf_counter()
-        fn()
+        try:
+            fn()
+        except FilterHealthError as err:  # the smoother breaks down on the real 03
+            out[name] = f"failed ({str(err)[:60]}...)"
+            continue
         out[name] = time.perf_counter() - t
     out["msckf within target"] = bool(out["msckf"] <= target)
     return out
