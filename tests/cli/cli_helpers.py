@@ -1,6 +1,7 @@
 """Helpers of the command-line tests (imported by them and by conftest.py)."""
 
 import io
+import signal
 from contextlib import redirect_stderr, redirect_stdout
 from pathlib import Path
 
@@ -35,3 +36,9 @@ def course_arrays(ds) -> dict:
     return {"time_stamps": ds.time_stamps[None, :], "features": ds.features,
             "linear_velocity": ds.linear_velocity.T, "angular_velocity": ds.angular_velocity.T,
             "K": ds.K, "b": np.array(ds.b), "imu_T_cam": ds.imu_T_cam}
+
+
+def default_sigint():
+    """``preexec_fn`` of a child that must see Ctrl-C: SIGINT back to its default (a child
+    inherits an ignored SIGINT from a background test run)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)

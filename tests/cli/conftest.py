@@ -2,6 +2,7 @@
 a snapshot of a folder (to check that nothing of it was lost or half-written)."""
 
 import shutil
+import signal
 
 import pytest
 from cli_helpers import call
@@ -35,3 +36,15 @@ def earlier(tmp_path, earlier_template):
     out = tmp_path / "out"
     shutil.copytree(earlier_template, out)
     return out
+
+
+@pytest.fixture(autouse=True)
+def sigint_raises():
+    """Ctrl-C raises KeyboardInterrupt in every test, as in a terminal, even when the test
+    run inherited SIGINT ignored (a shell's background job starts that way: the CLI then never
+    sees an interrupt, which is right for it but not what the tests check)."""
+    before = signal.getsignal(signal.SIGINT)
+    if before == signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, before)

@@ -11,7 +11,7 @@ import zipfile
 
 import numpy as np
 import pytest
-from cli_helpers import call, course_arrays, one_line, snapshot
+from cli_helpers import call, course_arrays, default_sigint, one_line, snapshot
 
 from vislam_lib import cli
 from vislam_lib.core.errors import FilterHealthError
@@ -330,7 +330,8 @@ def test_sigint_during_a_run_keeps_the_earlier_results(tmp_path, earlier):
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     p = subprocess.Popen([sys.executable, "-m", "vislam_lib", "run", str(data), "--out",
                           str(earlier), "--no-progress"], cwd=ROOT, env=env,
-                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         preexec_fn=default_sigint)
     try:
         first = p.stderr.readline()  # the extrinsic line, printed just before the filter runs
         assert "extrinsic" in first, first
