@@ -21,13 +21,14 @@ marginalized (Yang et al. 2017): the tests check that.
 from __future__ import annotations
 
 import time
+from functools import lru_cache
 
 import numpy as np
 from scipy import stats
 from threadpoolctl import threadpool_limits
 
 from ..camera import dpi_dq, pi, triangulate
-from ..errors import FilterHealthError
+from ..errors import FilterHealthError, InputError
 from ..lie import adjoint, exp_se3, hat, inv_se3
 from ..predict import check_motion
 from .config import SlamConfig, SlamResult, step_noises
@@ -109,15 +110,10 @@ def project_out_feature(H_x, H_f, r):
     return Q2t @ H_x, np.einsum("...ij,...j->...i", Q2t, r)
 
 
-_CHI2_PPF: dict = {}
-
-
+@lru_cache(maxsize=None)
 def _chi2_ppf(p: float, dof: int) -> float:
     """χ²_dof quantile at p, remembered (the gate of a track of 3n - 3 rows)."""
-    key = (p, dof)
-    if key not in _CHI2_PPF:
-        _CHI2_PPF[key] = float(stats.chi2.ppf(p, dof))
-    return _CHI2_PPF[key]
+    return float(stats.chi2.ppf(p, dof))
 
 
 class _Window:
@@ -272,7 +268,6 @@ def run_msckf(ds, config: SlamConfig | None = None, window: int = DEFAULT_WINDOW
     inverse of the pixels' information (clones held fixed)."""
     config = config or SlamConfig()
     if not (isinstance(window, int | np.integer) and window >= 2):
-        from ..errors import InputError
         raise InputError(f"run_msckf: window must be a whole number of clones >= 2, got "
                          f"{window!r}")
     with threadpool_limits(limits=config.blas_threads or None, user_api="blas"):
