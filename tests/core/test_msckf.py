@@ -16,7 +16,7 @@ from vislam_lib.core.numdiff import fd_jacobian
 from vislam_lib.core.slam import SlamConfig, run_msckf, run_slam
 from vislam_lib.core.slam.msckf import (
     _information,
-    _tracks_rows,
+    _tracks_information,
     _update,
     _Window,
     project_out_feature,
@@ -89,17 +89,20 @@ def test_null_space_update_equals_point_in_state_with_flat_prior():
         K_s, cam_T_imu = K_S, CAM_T_IMU
     Data.K, Data.b = K, B
     mask = np.ones((1, n), dtype=bool)
-    H, r, cols, fhat, ok, nis, _ = _tracks_rows(win, Data, np.arange(n)[None], z[None], mask,
-                                                V, None, 1.0)
+    fhat, tri = triangulate_tracks(K_S, CAM_T_IMU, K, B, win.clones[None], z[None], mask)
+    lam, eta, cols, ok, nis, _ = _tracks_information(win, Data, np.arange(n)[None], z[None],
+                                                     mask, fhat, tri.copy(), V, None)
     assert ok[0]
     N = win.Sigma.shape[0]
-    Lam, eta = _information(H, r, cols, N)
+    Lam, eta = _information([(lam, eta, cols)], N)
     # padded with 3 absent sightings (naming clone 0): the same Hᵀ H, Hᵀ r and NIS
-    Hp_, rp_, colsp, fp_, okp, nisp, _ = _tracks_rows(
-        win, Data, np.r_[np.arange(n), 0, 0, 0][None], np.r_[z, np.zeros((3, 4))][None],
-        np.r_[mask[0], False, False, False][None], V, None, 1.0)
+    zpad, mpad = np.r_[z, np.zeros((3, 4))][None], np.r_[mask[0], False, False, False][None]
+    fp_, trip = triangulate_tracks(K_S, CAM_T_IMU, K, B, win.clones[[0, 1, 2, 3, 4, 0, 0, 0]][None],
+                                   zpad, mpad)
+    lamp, etap, colsp, okp, nisp, _ = _tracks_information(
+        win, Data, np.r_[np.arange(n), 0, 0, 0][None], zpad, mpad, fp_, trip.copy(), V, None)
     assert okp[0] and np.allclose(fp_, fhat) and np.isclose(nisp[0], nis[0])
-    Lamp, etap = _information(Hp_, rp_, colsp, N)
+    Lamp, etap = _information([(lamp, etap, colsp)], N)
     assert np.allclose(Lamp, Lam, atol=1e-9) and np.allclose(etap, eta, atol=1e-9)
     S0, mu0, clones0 = win.Sigma.copy(), win.mu.copy(), win.clones.copy()
     # textbook: x = [ξ, δf], whitened full rows (uL, uR, v̄ with v̄'s variance 1/2)
@@ -110,6 +113,12 @@ def test_null_space_update_equals_point_in_state_with_flat_prior():
         Ha[3 * c:3 * c + 3, 6 + 6 * c:12 + 6 * c] = P @ Hp[c]
         Ha[3 * c:3 * c + 3, N:] = P @ Hf[c]
     ra = np.concatenate([P @ (z[c] - zp[c]) for c in range(n)])
+    # the Schur-complement information and the NIS are those of the null-space rows Q₂ᵀ
+    H2, r2 = project_out_feature(Ha[:, :N], Ha[:, N:], ra)
+    assert np.allclose(Lam, H2.T @ H2, atol=1e-8 * np.abs(Lam).max())
+    assert np.allclose(eta, H2.T @ r2, atol=1e-8 * np.abs(eta).max())
+    nis_q2 = r2 @ np.linalg.solve(H2 @ S0 @ H2.T + np.eye(3 * n - 3), r2) / (3 * n - 3)
+    assert np.isclose(nis[0], nis_q2, rtol=1e-8)
     Sa = np.zeros((N + 3, N + 3))
     Sa[:N, :N], Sa[N:, N:] = S0, 1e6 * np.eye(3)
     Kg = np.linalg.solve(Ha @ Sa @ Ha.T + np.eye(3 * n), Ha @ Sa).T

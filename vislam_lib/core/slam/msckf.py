@@ -21,10 +21,12 @@ marginalized (Yang et al. 2017): the tests check that.
 from __future__ import annotations
 
 import time
+import warnings
 from functools import lru_cache
 
 import numpy as np
 from scipy import stats
+from scipy.linalg import LinAlgWarning, lu_factor, lu_solve
 from threadpoolctl import threadpool_limits
 
 from ..camera import dpi_dq, pi, triangulate
@@ -76,35 +78,53 @@ def triangulate_tracks(K_s, cam_T_imu, K, b, poses, z, mask=None, iterations: in
     imu_T_cam = inv_se3(cam_T_imu)
     s = p_c @ imu_T_cam[:3, :3].T + imu_T_cam[:3, 3]  # IMU frame
     f = np.einsum("gij,gj->gi", Tb[:, :3, :3], s) + Tb[:, :3, 3]
+    C = np.asarray(cam_T_imu) @ inv_se3(poses)  # optical_T_world of each sighting
+    w = mask.astype(float)  # absent sightings weigh nothing
     for _ in range(iterations):
-        zp, _, H_f, q = track_jacobians(K_s, cam_T_imu, poses, f)
-        w = mask.astype(float)  # absent sightings weigh nothing
-        if weigh is not None:
-            w = w * weigh(np.sum((z - zp) ** 2, axis=-1) / sigma_px**2)
-        J = (H_f * w[..., None, None]).reshape(g, -1, 3)
+        zp, H_f, _ = _point_pixels(K_s, C, f)
+        wi = w if weigh is None else w * weigh(np.sum((z - zp) ** 2, axis=-1) / sigma_px**2)
+        J = (H_f * wi[..., None, None]).reshape(g, -1, 3)
         JtJ = np.swapaxes(J, 1, 2) @ H_f.reshape(g, -1, 3) + 1e-12 * np.eye(3)
         Jtr = np.einsum("gmi,gm->gi", J, (z - zp).reshape(g, -1))
         step = _solve3(JtJ, Jtr)
         f = f + step
         if np.abs(step).max() < 1e-9 * max(1.0, np.abs(f).max()):
             break
-    q = track_jacobians(K_s, cam_T_imu, poses, f)[3]
-    ok &= ((q[..., 2] > min_depth) | ~mask).all(axis=1) & np.isfinite(f).all(axis=1)
+    depth = np.einsum("gnj,gj->gn", C[..., 2, :3], f) + C[..., 2, 3]
+    ok &= ((depth > min_depth) | ~mask).all(axis=1) & np.isfinite(f).all(axis=1)
     return f, ok
+
+
+def _point_pixels(K_s, C, f):
+    """Stereo pixels of points f (g, 3) seen through the optical_T_world transforms
+    C (g, n, 4, 4), with their Jacobian in f: ``(z (g, n, 4), H_f (g, n, 4, 3),
+    q (g, n, 4))``; the point-only part of :func:`track_jacobians`."""
+    q = np.einsum("gnij,gj->gni", C[..., :, :3], f) + C[..., :, 3]
+    z = pi(q) @ np.asarray(K_s).T
+    H_f = (np.asarray(K_s) @ dpi_dq(q)[..., :3]) @ C[..., :3, :3]
+    return z, H_f, q
 
 
 def _solve3(A, b):
     """Solve the symmetric 3 x 3 systems A (g, 3, 3) x = b (g, 3) by the adjugate (one
     vectorized expression instead of g small LU calls)."""
-    adj = np.cross(A[:, [1, 2, 0]][:, :, None], A[:, [2, 0, 1]][:, :, None])[:, :, 0]
-    det = np.einsum("gi,gi->g", A[:, 0], adj[:, 0])
-    return np.einsum("gij,gj->gi", adj, b) / det[:, None]
+    a, bb, c = A[:, 0, 0], A[:, 0, 1], A[:, 0, 2]
+    d, e, f = A[:, 1, 1], A[:, 1, 2], A[:, 2, 2]
+    adj = np.stack([d * f - e * e, c * e - bb * f, bb * e - c * d,
+                    a * f - c * c, bb * c - a * e, a * d - bb * bb], axis=-1)
+    det = a * adj[:, 0] + bb * adj[:, 1] + c * adj[:, 2]
+    x0 = adj[:, 0] * b[:, 0] + adj[:, 1] * b[:, 1] + adj[:, 2] * b[:, 2]
+    x1 = adj[:, 1] * b[:, 0] + adj[:, 3] * b[:, 1] + adj[:, 4] * b[:, 2]
+    x2 = adj[:, 2] * b[:, 0] + adj[:, 4] * b[:, 1] + adj[:, 5] * b[:, 2]
+    return np.stack([x0, x1, x2], axis=-1) / det[:, None]
 
 
 def project_out_feature(H_x, H_f, r):
     """Left null-space projection of stacked tracks: with ``H_f = [Q₁ Q₂] [R; 0]``
     (..., m, 3), return ``(Q₂ᵀ H_x, Q₂ᵀ r)`` (m - 3 rows each). Rows must be whitened
-    (unit noise): Q₂ is orthonormal, so the projected noise stays the identity."""
+    (unit noise): Q₂ is orthonormal, so the projected noise stays the identity. The textbook
+    form: the filter uses the same rows' information without forming Q₂
+    (``_tracks_information``), and the tests check the two agree."""
     Q = np.linalg.qr(H_f, mode="complete")[0]
     Q2t = np.swapaxes(Q[..., :, 3:], -1, -2)
     return Q2t @ H_x, np.einsum("...ij,...j->...i", Q2t, r)
@@ -164,28 +184,46 @@ class _Window:
         return A @ self.Sigma[:6, :6] @ A.T
 
 
-def _tracks_rows(win: _Window, ds, steps, z, mask, V, gate_p, min_depth, t: int = 0,
-                 weigh=None):
-    """The projected, whitened rows of g tracks padded to n sightings (steps (g, n), pixels
-    z (g, n, 4), ``mask`` (g, n) the sightings that exist; a padded one names a clone of its
-    track): ``(H (g, 3n-3, 6n), r (g, 3n-3), cols (g, 6n), f (g, 3), ok (g,), nis (g,),
-    info (g, 3, 3))``, H over the columns ``cols`` of Σ (its sightings' clones).
-    ok: the point triangulates and its NIS passes the χ² gate of ``3 nᵢ - 3`` degrees of
-    freedom (nᵢ its sightings); info ``H_fᵀ H_f`` (whitened) the pixels' information on it.
+def _inv3(A):
+    """Inverses of the symmetric 3 x 3 matrices A (g, 3, 3), by the adjugate."""
+    a, bb, c = A[:, 0, 0], A[:, 0, 1], A[:, 0, 2]
+    d, e, f = A[:, 1, 1], A[:, 1, 2], A[:, 2, 2]
+    adj = np.stack([d * f - e * e, c * e - bb * f, bb * e - c * d,
+                    c * e - bb * f, a * f - c * c, bb * c - a * e,
+                    bb * e - c * d, bb * c - a * e, a * d - bb * bb], axis=-1)
+    det = a * adj[:, 0] + bb * adj[:, 1] + c * adj[:, 2]
+    return adj.reshape(-1, 3, 3) / det[:, None, None]
 
-    A padded sighting enters as a zero row of H_f, H_x and r: the projection Q₂ of the
-    padded H_f is ``blockdiag(Q₂ of the track, I)`` up to a rotation, so ``Hᵀ H``, ``Hᵀ r``
-    and ``rᵀ r`` (hence the update and the NIS) are those of the track alone."""
+
+def _tracks_information(win: _Window, ds, steps, z, mask, f, ok, V, gate_p, t: int = 0,
+                        weigh=None):
+    """The information of g tracks' projected, whitened rows, padded to n sightings (steps
+    (g, n), pixels z (g, n, 4), ``mask`` (g, n) the sightings that exist; a padded one names
+    a clone of its track), at their points f (g, 3) where ok (g,) (from
+    :func:`triangulate_tracks`): ``(Λ (g, 6n, 6n), η (g, 6n), cols (g, 6n), ok (g,),
+    nis (g,), info (g, 3, 3))``, Λ and η over the columns ``cols`` of Σ (its sightings'
+    clones). ok: the point triangulated and its NIS passes the χ² gate of ``3 nᵢ - 3``
+    degrees of freedom (nᵢ its sightings); info ``A = H_fᵀ H_f`` (whitened) the pixels'
+    information on the point.
+
+    The rows are ``Q₂ᵀ H_x``, ``Q₂ᵀ r`` (:func:`project_out_feature`), but Q₂ is never
+    formed: ``Q₂ Q₂ᵀ = I - H_f A⁻¹ H_fᵀ``, so with ``B = H_fᵀ H_x`` and ``c = H_fᵀ r``
+
+        Λ = H_xᵀ H_x - Bᵀ A⁻¹ B,   η = H_xᵀ r - Bᵀ A⁻¹ c,
+
+    the Schur complement that marginalizes the point (``H_xᵀ H_x`` is block diagonal, one
+    6 x 6 block per sighting). The NIS ``r₂ᵀ (I + Q₂ᵀ M Q₂)⁻¹ r₂`` with
+    ``M = H_x Σ_c H_xᵀ`` is the generalized least-squares residual of r against H_f with the
+    weight ``(I + M)⁻¹``: ``|ỹ|² - (F̃ᵀ ỹ)ᵀ (F̃ᵀ F̃)⁻¹ F̃ᵀ ỹ``, ``ỹ = L⁻¹ r``, ``F̃ = L⁻¹ H_f``,
+    ``L Lᵀ = I + M``. A padded sighting enters as zero rows of H_f, H_x and r, which add
+    nothing to any of these."""
     g0, n = steps.shape
     slot = np.searchsorted(win.steps, steps)
-    sigma_px = float(np.sqrt(V[0, 0]))
-    f, ok = triangulate_tracks(ds.K_s, ds.cam_T_imu, ds.K, ds.b, win.clones[slot], z, mask,
-                               min_depth=min_depth, weigh=weigh, sigma_px=sigma_px)
-    out_H, out_r = np.zeros((g0, 3 * n - 3, 6 * n)), np.zeros((g0, 3 * n - 3))
+    out_L, out_e = np.zeros((g0, 6 * n, 6 * n)), np.zeros((g0, 6 * n))
     out_cols = np.zeros((g0, 6 * n), dtype=np.intp)
     out_nis, out_info = np.full(g0, np.inf), np.zeros((g0, 3, 3))
     if not ok.any():
-        return out_H, out_r, out_cols, f, ok, out_nis, out_info
+        return out_L, out_e, out_cols, ok, out_nis, out_info
     tri = np.flatnonzero(ok)  # the rest is computed for the points that triangulate
     slot, z, f, mask = slot[tri], z[tri], f[tri], mask[tri]
     g = len(tri)
@@ -196,67 +234,80 @@ def _tracks_rows(win: _Window, ds, steps, z, mask, V, gate_p, min_depth, t: int 
     if weigh is not None:  # a robust model: sighting i has the noise V / wᵢ
         w = w * np.sqrt(weigh(np.sum((r * w) ** 2, axis=1)))[:, None]
     Hp = (Hp * w[..., None]).reshape(g, n, 3, 6)
-    Hf = (Hf * w[..., None]).reshape(g, 3 * n, 3)
-    r = (r * w).reshape(g, 3 * n)
-    Hx = np.zeros((g, 3 * n, 6 * n))  # the columns of each track's own sightings
-    for i in range(n):
-        Hx[:, 3 * i:3 * i + 3, 6 * i:6 * i + 6] = Hp[:, i]
-    H2, r2 = project_out_feature(Hx, Hf, r)  # (g, 3n-3, 6n): columns of its sightings
+    Hf = (Hf * w[..., None]).reshape(g, n, 3, 3)
+    r = (r * w).reshape(g, n, 3)
+    HfT = np.swapaxes(Hf, -1, -2)
+    A = np.einsum("gnia,gnib->gab", Hf, Hf)
+    B = np.swapaxes(HfT @ Hp, 1, 2).reshape(g, 3, 6 * n)  # H_fᵀ H_x, (g, 3, 6n)
+    c = np.einsum("gnia,gni->ga", Hf, r)
+    Ainv = _inv3(A)
+    AiB, Aic = Ainv @ B, np.einsum("gab,gb->ga", Ainv, c)
+    Lam = -np.swapaxes(B, 1, 2) @ AiB
+    diag = np.swapaxes(Hp, -1, -2) @ Hp  # (g, n, 6, 6): H_xᵀ H_x, block diagonal
+    Lam5 = Lam.reshape(g, n, 6, n, 6)
+    k = np.arange(n)
+    Lam5[:, k, :, k, :] += np.swapaxes(diag, 0, 1)
+    eta = (np.swapaxes(Hp, -1, -2) @ r[..., None]).reshape(g, 6 * n) \
+        - np.einsum("gai,ga->gi", B, Aic)
     cols = (6 + 6 * slot[:, :, None] + np.arange(6)).reshape(g, 6 * n)
-    Sc = win.Sigma[cols[:, :, None], cols[:, None, :]]  # padded columns of H2 are zero
-    S = H2 @ Sc @ np.swapaxes(H2, 1, 2) + np.eye(3 * n - 3)
+    Sc = win.Sigma[cols[:, :, None], cols[:, None, :]]  # (g, 6n, 6n)
+    HS = (Hp @ Sc.reshape(g, n, 6, 6 * n)).reshape(g, 3 * n, n, 6)  # H_x Σ_c
+    M = np.swapaxes(np.swapaxes(HS, 1, 2) @ np.swapaxes(Hp, -1, -2), 1, 2)  # H_x Σ_c H_xᵀ
+    M = np.ascontiguousarray(M).reshape(g, 3 * n, 3 * n)
+    M[:, np.arange(3 * n), np.arange(3 * n)] += 1.0
     try:
-        L = np.linalg.cholesky(S)
+        L = np.linalg.cholesky(M)
     except np.linalg.LinAlgError as err:
         raise FilterHealthError(f"step {t}: the innovation covariance of a track "
                                 "is not positive definite") from err
-    y = np.linalg.solve(L, r2[..., None])[..., 0]
-    nis = np.einsum("gi,gi->g", y, y)
+    Y = np.linalg.solve(L, np.concatenate([r.reshape(g, 3 * n, 1), Hf.reshape(g, 3 * n, 3)],
+                                          axis=-1))
+    y, F = Y[..., 0], Y[..., 1:]
+    Fy = np.einsum("gma,gm->ga", F, y)
+    nis = np.einsum("gm,gm->g", y, y) - np.einsum(
+        "ga,ga->g", Fy, np.einsum("gab,gb->ga", _inv3(np.swapaxes(F, 1, 2) @ F), Fy))
     dof = 3 * mask.sum(axis=1) - 3
     if gate_p is not None:
         ok[tri] = nis <= np.array([_chi2_ppf(gate_p, int(d)) for d in dof])
-    out_H[tri], out_r[tri], out_cols[tri] = H2, r2, cols
+    out_L[tri], out_e[tri], out_cols[tri] = Lam, eta, cols
     out_nis[tri] = nis / dof  # NIS per degree of freedom
-    out_info[tri] = np.swapaxes(Hf, 1, 2) @ Hf  # the pixels' information on f, clones fixed
-    return out_H, out_r, out_cols, f_all_at(f, tri, g0), ok, out_nis, out_info
+    out_info[tri] = A  # the pixels' information on f, clones fixed
+    return out_L, out_e, out_cols, ok, out_nis, out_info
 
 
-def _information(H2, r2, cols, N: int):
-    """``(Λ = Hᵀ H (N, N), η = Hᵀ r (N,))`` of g projected tracks, each with rows H2
-    (m, 6n) over the columns ``cols`` (6n,) of Σ (a padded sighting's columns are zero in
-    H2, so summing duplicates is exact)."""
-    L = np.swapaxes(H2, 1, 2) @ H2  # (g, 6n, 6n)
-    e = np.einsum("gmi,gm->gi", H2, r2)
-    idx = (cols[:, :, None] * N + cols[:, None, :]).ravel()
-    Lam = np.bincount(idx, weights=L.ravel(), minlength=N * N).reshape(N, N)
-    return Lam, np.bincount(cols.ravel(), weights=e.ravel(), minlength=N)
-
-
-def f_all_at(f, rows, g0):
-    """(g0, 3): f (g, 3) at ``rows``, NaN elsewhere."""
-    out = np.full((g0, 3), np.nan)
-    out[rows] = f
-    return out
+def _information(tracks, N: int):
+    """``(Λ (N, N), η (N,))``: the tracks' information summed into the window; ``tracks``
+    a list of ``(lam (g, 6n, 6n), eta (g, 6n), cols (g, 6n))``, each over the columns
+    ``cols`` of Σ (a padded sighting's rows and columns are zero, so summing duplicates is
+    exact)."""
+    idx = np.concatenate([(c[:, :, None] * N + c[:, None, :]).ravel() for _, _, c in tracks])
+    lam = np.concatenate([lm.ravel() for lm, _, _ in tracks])
+    Lam = np.bincount(idx, weights=lam, minlength=N * N).reshape(N, N)
+    eta = np.bincount(np.concatenate([c.ravel() for _, _, c in tracks]),
+                      weights=np.concatenate([e.ravel() for _, e, _ in tracks]), minlength=N)
+    return Lam, eta
 
 
 def _update(win: _Window, Lam, eta, t: int) -> None:
     """The EKF update with whitened rows H, r given by ``Λ = Hᵀ H``, ``η = Hᵀ r``:
-    ``Σ ← Σ - Σ Hᵀ (H Σ Hᵀ + I)⁻¹ H Σ = Σ - Σ (I + Λ Σ)⁻¹ Λ Σ``,
-    ``δ = Σ (I + Λ Σ)⁻¹ η`` (push-through: ``Hᵀ (H Σ Hᵀ + I)⁻¹ = (I + Λ Σ)⁻¹ Hᵀ``), one N x N
-    solve however many rows the step has. ``I + Λ Σ`` has eigenvalues >= 1."""
+    ``Σ⁺ = Σ - Σ Hᵀ (H Σ Hᵀ + I)⁻¹ H Σ = Σ (I + Λ Σ)⁻¹ = (I + Σ Λ)⁻¹ Σ`` (push-through:
+    ``Hᵀ (H Σ Hᵀ + I)⁻¹ = (I + Λ Σ)⁻¹ Hᵀ``) and ``δ = Σ Hᵀ (H Σ Hᵀ + I)⁻¹ r = Σ⁺ η``: one
+    N x N solve however many rows the step has, with no difference of near-equal matrices.
+    ``I + Σ Λ`` has eigenvalues >= 1."""
     S = win.Sigma
     N = len(S)
-    A = np.eye(N) + Lam @ S
-    try:
-        X = np.linalg.solve(A, np.column_stack([Lam @ S, eta]))
-    except np.linalg.LinAlgError as err:
-        raise FilterHealthError(f"step {t}: the window update's I + Λ Σ ({N}x{N}) is "
-                                "singular") from err
-    delta = S @ X[:, N]
-    if not np.isfinite(delta).all():
+    with warnings.catch_warnings():  # an exact zero pivot is reported below, not warned of
+        warnings.simplefilter("ignore", LinAlgWarning)
+        lu, piv = lu_factor(np.eye(N) + S @ Lam, check_finite=False)
+    if not (np.abs(np.diagonal(lu)) > 0).all():  # NaN, or an exact zero pivot
+        raise FilterHealthError(f"step {t}: the window update's I + Σ Λ ({N}x{N}) is "
+                                "singular")
+    S = lu_solve((lu, piv), S, check_finite=False)
+    S = 0.5 * (S + S.T)
+    delta = S @ eta
+    if not (np.isfinite(delta).all() and np.isfinite(S).all()):
         raise FilterHealthError(f"step {t}: the state correction is not finite")
-    S = S - S @ X[:, :N]
-    win.Sigma = 0.5 * (S + S.T)
+    win.Sigma = S
     win.retract(delta)
 
 
@@ -309,40 +360,49 @@ def _run(ds, config, window, progress, T0) -> SlamResult:
             use += [i for i, obs in tracks.items() if obs[0][0] == oldest and i not in ended]
         t0 = time.perf_counter()
         lams, etas = [], []  # the information Hᵀ H, Hᵀ r of the step's tracks
-        buckets: dict[int, list] = {}  # tracks of 2, 3-4, 5-8, 9-16, ... sightings
+        group = []
         for i in use:
             obs = tracks.pop(i, [])
             if len(obs) < 2:
                 counts["rejected_geometry"] += len(obs)
             else:
-                buckets.setdefault((len(obs) - 1).bit_length(), []).append((i, obs))
-        for group in buckets.values():  # padded to the longest of its bucket
-            n = max(len(obs) for _, obs in group)
-            ids_g = np.array([i for i, _ in group])
+                group.append((i, obs))
+        if group:  # all triangulated at once, padded to the longest
             lengths = np.array([len(obs) for _, obs in group])
+            n = int(lengths.max())
+            ids_g = np.array([i for i, _ in group])
             mask = np.arange(n) < lengths[:, None]
             st_g = np.array([[s for s, _ in obs] + [obs[-1][0]] * (n - len(obs))
                              for _, obs in group])
             z_g = np.zeros((len(group), n, 4))
             for k, (_, obs) in enumerate(group):
                 z_g[k, :len(obs)] = [zz for _, zz in obs]
-            H, r, cols, f, ok, nis, info = _tracks_rows(win, ds, st_g, z_g, mask, V, gate_p,
-                                                         config.limits.min_depth, t, weigh)
-            tri = np.isfinite(f).all(axis=1)
-            counts["rejected_geometry"] += int(lengths[~ok & ~tri].sum())
-            counts["rejected_gate"] += int(lengths[~ok & tri].sum())
-            counts["accepted"] += int(lengths[ok].sum())
+            f_g, ok_g = triangulate_tracks(ds.K_s, ds.cam_T_imu, ds.K, ds.b,
+                                           win.clones[np.searchsorted(win.steps, st_g)], z_g,
+                                           mask, min_depth=config.limits.min_depth,
+                                           weigh=weigh, sigma_px=config.sigma_px)
+            bucket = (lengths - 1).astype(np.int64)
+            bucket = np.array([int(k).bit_length() for k in bucket])  # 2, 3-4, 5-8, ...
+        for b in np.unique(bucket) if group else []:  # padded to the longest of its bucket
+            sel = np.flatnonzero(bucket == b)
+            nb = int(lengths[sel].max())
+            lam, eta, cols, ok, nis, info = _tracks_information(
+                win, ds, st_g[sel, :nb], z_g[sel, :nb], mask[sel, :nb], f_g[sel],
+                ok_g[sel].copy(), V, gate_p, t, weigh)
+            tri, ln, f = ok_g[sel], lengths[sel], f_g[sel]
+            counts["rejected_geometry"] += int(ln[~tri].sum())
+            counts["rejected_gate"] += int(ln[~ok & tri].sum())
+            counts["accepted"] += int(ln[ok].sum())
             counts["tracks_used"] += int(ok.sum())
             if ok.any():
-                Lam, eta = _information(H[ok], r[ok], cols[ok], win.Sigma.shape[0])
-                lams.append(Lam)
-                etas.append(eta)
+                lams.append((lam[ok], eta[ok], cols[ok]))
                 nis_all.extend(nis[ok].tolist())  # per degree of freedom: expected 1
-                counts["reinitialized"] += int(np.isfinite(landmarks[ids_g[ok], 0]).sum())
-                landmarks[ids_g[ok]] = f[ok]
-                lm_covs[ids_g[ok]] = np.linalg.inv(info[ok])
+                used = ids_g[sel][ok]
+                counts["reinitialized"] += int(np.isfinite(landmarks[used, 0]).sum())
+                landmarks[used] = f[ok]
+                lm_covs[used] = np.linalg.inv(info[ok])
         if lams:
-            _update(win, sum(lams), sum(etas), t)
+            _update(win, *_information(lams, win.Sigma.shape[0]), t)
             update_time[t] = time.perf_counter() - t0
         if oldest is not None:
             win.drop_oldest()
