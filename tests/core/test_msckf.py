@@ -7,17 +7,24 @@ from functools import partial
 
 import numpy as np
 import pytest
+from scipy import stats
 
 from vislam_lib.core.camera import stereo_matrix
 from vislam_lib.core.errors import InputError
 from vislam_lib.core.lie import exp_se3, hat
-from vislam_lib.core.metrics import ate, nees_band
+from vislam_lib.core.metrics import ate, nees_band, nis_gate
 from vislam_lib.core.numdiff import fd_jacobian
 from vislam_lib.core.slam import SlamConfig, run_msckf, run_slam
+from vislam_lib.core.slam.landmark_health import GATED, UNUSED, UPDATE, outlier_figures
 from vislam_lib.core.slam.msckf import (
+    SIGHTING_ALPHA,
     _information,
+    _schur_information,
+    _stacked_rows,
     _tracks_information,
+    _triangulate_robustly,
     _update,
+    _update_rows,
     _Window,
     project_out_feature,
     track_jacobians,
@@ -90,20 +97,25 @@ def test_null_space_update_equals_point_in_state_with_flat_prior():
     Data.K, Data.b = K, B
     mask = np.ones((1, n), dtype=bool)
     fhat, tri = triangulate_tracks(K_S, CAM_T_IMU, K, B, win.clones[None], z[None], mask)
-    lam, eta, cols, ok, nis, _ = _tracks_information(win, Data, np.arange(n)[None], z[None],
-                                                     mask, fhat, tri.copy(), V, None)
+    rows, ok, nis, _ = _tracks_information(win, Data, np.arange(n)[None], z[None], mask, fhat,
+                                           tri.copy(), V, None)
     assert ok[0]
     N = win.Sigma.shape[0]
-    Lam, eta = _information([(lam, eta, cols)], N)
+    Lam, eta = _information([_schur_information(*rows)], N)
+    G, rt = _stacked_rows([rows], N)  # the Kalman form's rows carry the same information
+    assert G.shape == (3 * n, N) and np.allclose(G.T @ G, Lam, atol=1e-9 * np.abs(Lam).max())
+    assert np.allclose(G.T @ rt, eta, atol=1e-9 * np.abs(eta).max())
     # padded with 3 absent sightings (naming clone 0): the same Hᵀ H, Hᵀ r and NIS
     zpad, mpad = np.r_[z, np.zeros((3, 4))][None], np.r_[mask[0], False, False, False][None]
     fp_, trip = triangulate_tracks(K_S, CAM_T_IMU, K, B, win.clones[[0, 1, 2, 3, 4, 0, 0, 0]][None],
                                    zpad, mpad)
-    lamp, etap, colsp, okp, nisp, _ = _tracks_information(
+    rowsp, okp, nisp, _ = _tracks_information(
         win, Data, np.r_[np.arange(n), 0, 0, 0][None], zpad, mpad, fp_, trip.copy(), V, None)
     assert okp[0] and np.allclose(fp_, fhat) and np.isclose(nisp[0], nis[0])
-    Lamp, etap = _information([(lamp, etap, colsp)], N)
+    Lamp, etap = _information([_schur_information(*rowsp)], N)
     assert np.allclose(Lamp, Lam, atol=1e-9) and np.allclose(etap, eta, atol=1e-9)
+    Gp, rtp = _stacked_rows([rowsp], N)
+    assert np.allclose(Gp, G, atol=1e-12) and np.allclose(rtp, rt, atol=1e-12)
     S0, mu0, clones0 = win.Sigma.copy(), win.mu.copy(), win.clones.copy()
     # textbook: x = [ξ, δf], whitened full rows (uL, uR, v̄ with v̄'s variance 1/2)
     zp, Hp, Hf, _ = track_jacobians(K_S, CAM_T_IMU, win.clones, fhat[0])
@@ -124,10 +136,12 @@ def test_null_space_update_equals_point_in_state_with_flat_prior():
     Kg = np.linalg.solve(Ha @ Sa @ Ha.T + np.eye(3 * n), Ha @ Sa).T
     delta = Kg @ ra
     Sa_post = Sa - Kg @ Ha @ Sa
-    _update(win, Lam, eta, 0)
-    assert np.allclose(win.Sigma, Sa_post[:N, :N], rtol=1e-5, atol=1e-7 * np.abs(S0).max())
-    assert np.allclose(win.mu, exp_se3(delta[:6]) @ mu0, atol=1e-7)
-    assert np.allclose(win.clones, exp_se3(delta[6:N].reshape(-1, 6)) @ clones0, atol=1e-7)
+    for form in (lambda w: _update(w, Lam, eta, 0), lambda w: _update_rows(w, G, rt, 0)):
+        win.Sigma, win.mu, win.clones = S0.copy(), mu0.copy(), clones0.copy()
+        form(win)  # the information form and the Kalman form: the same textbook update
+        assert np.allclose(win.Sigma, Sa_post[:N, :N], rtol=1e-5, atol=1e-7 * np.abs(S0).max())
+        assert np.allclose(win.mu, exp_se3(delta[:6]) @ mu0, atol=1e-7)
+        assert np.allclose(win.clones, exp_se3(delta[6:N].reshape(-1, 6)) @ clones0, atol=1e-7)
 
 
 def test_projection_removes_the_point_and_keeps_unit_noise():
@@ -186,3 +200,49 @@ def test_student_t_weights_keep_heavy_tailed_tracks():
     assert share(plain) < 0.5 and share(robust) > 0.95
     assert ate(robust.poses, ds.gt_poses).rmse < 0.9 * ate(plain.poses, ds.gt_poses).rmse
     assert 0.85 < robust.stats["nis_per_dof"] < 1.1
+
+
+def test_a_wrong_sighting_is_dropped_and_its_track_kept():
+    """One sighting of a track replaced by another point's pixels (a wrong association): the
+    gross-error test drops that sighting alone, and the track's other sightings triangulate
+    the point as without it."""
+    rng = np.random.default_rng(7)
+    n = 8
+    poses, f = _drive(n, rng)
+    win = _Window(poses[0], 0.01)
+    for t in range(n):
+        win.mu = poses[t]
+        win.propagate(np.zeros(6), 0.1, 1e-8 * np.eye(6))
+        win.clone(t)
+    z = track_jacobians(K_S, CAM_T_IMU, poses, f)[0] + 0.5 * rng.standard_normal((n, 4))
+    z[:, 3] = z[:, 1]
+    wrong = z.copy()
+    wrong[5] = track_jacobians(K_S, CAM_T_IMU, poses[5:6], f + np.r_[0.0, 6.0, -2.0])[0][0]
+
+    class Data:
+        K_s, cam_T_imu = K_S, CAM_T_IMU
+    Data.K, Data.b = K, B
+    cfg = SlamConfig(sigma_px=0.5)
+    gross = float(stats.chi2.ppf(1 - SIGHTING_ALPHA, 3))
+    steps, mask = np.arange(n)[None], np.ones((1, n), dtype=bool)
+    fc, okc, mc = _triangulate_robustly(Data, win, steps, z[None], mask, cfg, None, gross)
+    fw, okw, mw = _triangulate_robustly(Data, win, steps, wrong[None], mask, cfg, None, gross)
+    assert okc[0] and mc.all()  # nothing dropped from the clean track
+    assert okw[0] and mw[0].tolist() == [True] * 5 + [False] + [True] * 2
+    clean7 = triangulate_tracks(K_S, CAM_T_IMU, K, B, poses[None], z[None], mw)[0]
+    assert np.allclose(fw, clean7, atol=1e-6) and np.linalg.norm(fw[0] - f) < 0.5
+
+
+def test_wrong_associations_are_rejected_and_every_observation_gets_a_status():
+    """2 % wrong associations (``simulate(outlier_rate=0.02)``), the χ² gate at 99.9 %: the
+    sightings' gross-error test and the tracks' gate reject the wrong associations and keep
+    the correct observations (measured on seeds 1 and 2: 99.8 % rejected, 97.2 % and 96.5 %
+    kept, the rest mostly tracks of a single sighting, which no MSCKF can use)."""
+    ds = simulate(n_steps=300, seed=1, outlier_rate=0.02)
+    r = run_msckf(ds, SlamConfig(sigma_px=1.0, gate=nis_gate(4, 0.999)))
+    s, c = r.obs_status, r.stats
+    assert s.shape == (len(ds.obs_step),)
+    assert (s == UPDATE).sum() == c["accepted"] and (s == GATED).sum() == c["rejected_gate"]
+    assert (s == UNUSED).sum() == c["rejected_geometry"]
+    f = outlier_figures(s, ds.gt_outlier)
+    assert f["outliers_rejected"] >= 0.99 and f["inliers_kept"] >= 0.96, f

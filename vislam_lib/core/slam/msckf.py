@@ -16,6 +16,14 @@ rigid motion of the world (``ξ_c = g`` for every clone, ``δf = ρ_g + φ_g × 
 ``H_x g + H_f δf = 0`` at any estimate, so the filter never gains information about it.
 Equivalent to the EKF update with the feature in the state under a flat prior, then
 marginalized (Yang et al. 2017): the tests check that.
+
+Before a track is used, a sighting whose own NIS at the triangulated point is a gross error
+(beyond the pixel model's ``1 - SIGHTING_ALPHA`` quantile; a wrong association) is dropped
+and the point triangulated again without it; the χ² gate then tests the whole track. When
+the drive ends, every open track is used. Every observation row gets a status
+(``landmark_health.STATUS``: used, gated, or unused: a track of one sighting, or a point that
+does not triangulate). A step's update takes whichever form costs fewer flops: the
+information form (one N x N solve) or the Kalman form over its m rows (m < N).
 """
 
 from __future__ import annotations
@@ -26,7 +34,7 @@ from functools import lru_cache
 
 import numpy as np
 from scipy import stats
-from scipy.linalg import LinAlgWarning, lu_factor, lu_solve
+from scipy.linalg import LinAlgError, LinAlgWarning, cholesky, lu_factor, lu_solve, solve_triangular
 from threadpoolctl import threadpool_limits
 
 from ..camera import dpi_dq, pi, triangulate
@@ -34,13 +42,19 @@ from ..errors import FilterHealthError, InputError
 from ..lie import adjoint, exp_se3, hat, inv_se3
 from ..predict import check_motion
 from .config import SlamConfig, SlamResult, step_noises
-from .robust import weight_function
+from .landmark_health import GATED, UPDATE
+from .robust import config_nis_distribution, weight_function
 from .update import compress_stereo
 
 __all__ = ["track_jacobians", "triangulate_tracks", "project_out_feature", "run_msckf",
-           "DEFAULT_WINDOW"]
+           "sighting_d2", "DEFAULT_WINDOW", "SIGHTING_ALPHA"]
 
 DEFAULT_WINDOW = 25  # clones; a track longer than this is used in pieces
+#: a sighting whose residual at its track's triangulated point is beyond the pixel model's
+#: 1 - SIGHTING_ALPHA quantile (3 rows) is a gross error (a wrong association): dropped from
+#: its track before the track is used
+SIGHTING_ALPHA = 1e-3
+GROSS_ROUNDS = 3  # at most this many gross errors are taken out of one track
 
 
 def track_jacobians(K_s, cam_T_imu, poses, f):
@@ -68,6 +82,13 @@ def triangulate_tracks(K_s, cam_T_imu, K, b, poses, z, mask=None, iterations: in
     ``min_depth`` of (or behind) a camera. ``weigh`` (a sighting's squared residual in units
     of ``sigma_px`` -> weight, :func:`~.robust.weight_function`) makes it iteratively
     reweighted least squares (a robust estimate)."""
+    return _triangulate(K_s, cam_T_imu, K, b, poses, z, mask, iterations, min_depth, weigh,
+                        sigma_px)[:2]
+
+
+def _triangulate(K_s, cam_T_imu, K, b, poses, z, mask=None, iterations: int = 4,
+                 min_depth: float = 1.0, weigh=None, sigma_px: float = 1.0):
+    """:func:`triangulate_tracks`, also returning the predicted pixels (g, n, 4) at f."""
     z = np.asarray(z, dtype=float)
     g = len(z)
     mask = np.ones(z.shape[:2], dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
@@ -90,9 +111,9 @@ def triangulate_tracks(K_s, cam_T_imu, K, b, poses, z, mask=None, iterations: in
         f = f + step
         if np.abs(step).max() < 1e-9 * max(1.0, np.abs(f).max()):
             break
-    depth = np.einsum("gnj,gj->gn", C[..., 2, :3], f) + C[..., 2, 3]
-    ok &= ((depth > min_depth) | ~mask).all(axis=1) & np.isfinite(f).all(axis=1)
-    return f, ok
+    q = np.einsum("gnij,gj->gni", C[..., :, :3], f) + C[..., :, 3]
+    ok &= ((q[..., 2] > min_depth) | ~mask).all(axis=1) & np.isfinite(f).all(axis=1)
+    return f, ok, pi(q) @ np.asarray(K_s).T
 
 
 def _point_pixels(K_s, C, f):
@@ -103,6 +124,21 @@ def _point_pixels(K_s, C, f):
     z = pi(q) @ np.asarray(K_s).T
     H_f = (np.asarray(K_s) @ dpi_dq(q)[..., :3]) @ C[..., :3, :3]
     return z, H_f, q
+
+
+def sighting_d2(K_s, cam_T_imu, poses, z, f, V, pose_covs=None):
+    """(g, n) NIS of each stereo sighting z (g, n, 4) at its point f (g, 3), seen from poses
+    (g, n, 4, 4) with covariances ``pose_covs`` (g, n, 6, 6) of their invariant error (None:
+    known poses): ``rᵀ (H_ξ Σ_ξ H_ξᵀ + V)⁻¹ r`` over the 3 rows of a compressed sighting
+    (uL, uR and v̄ = (vL + vR)/2), the point held at f."""
+    zp, Hp, Hf, _ = track_jacobians(K_s, cam_T_imu, poses, f)
+    shape = zp.shape[:-1]
+    Hp, _, r, Vd = compress_stereo(Hp.reshape(-1, 4, 6), Hf.reshape(-1, 4, 3),
+                                   (z - zp).reshape(-1, 4), V)
+    S = np.zeros((len(r), 3, 3)) + np.diag(Vd)  # V is σ²I in the MSCKF: one diagonal
+    if pose_covs is not None:
+        S = S + Hp @ np.asarray(pose_covs).reshape(-1, 6, 6) @ np.swapaxes(Hp, 1, 2)
+    return np.einsum("ki,ki->k", r, _solve3(S, r)).reshape(shape)
 
 
 def _solve3(A, b):
@@ -168,8 +204,8 @@ class _Window:
         self.steps = np.append(self.steps, t)
 
     def drop_oldest(self) -> None:
-        keep = np.r_[0:6, 12:self.Sigma.shape[0]]
-        self.Sigma = self.Sigma[np.ix_(keep, keep)]
+        S = self.Sigma  # without the rows and columns 6:12 of the oldest clone
+        self.Sigma = np.block([[S[:6, :6], S[:6, 12:]], [S[12:, :6], S[12:, 12:]]])
         self.clones, self.steps = self.clones[1:], self.steps[1:]
 
     def retract(self, delta) -> None:
@@ -200,9 +236,11 @@ def _tracks_information(win: _Window, ds, steps, z, mask, f, ok, V, gate_p, t: i
     """The information of g tracks' projected, whitened rows, padded to n sightings (steps
     (g, n), pixels z (g, n, 4), ``mask`` (g, n) the sightings that exist; a padded one names
     a clone of its track), at their points f (g, 3) where ok (g,) (from
-    :func:`triangulate_tracks`): ``(Λ (g, 6n, 6n), η (g, 6n), cols (g, 6n), ok (g,),
-    nis (g,), info (g, 3, 3))``, Λ and η over the columns ``cols`` of Σ (its sightings'
-    clones). ok: the point triangulated and its NIS passes the χ² gate of ``3 nᵢ - 3``
+    :func:`triangulate_tracks`): ``(rows, ok (g,), nis (g,), info (g, 3, 3))``, rows the
+    whitened ``(H_pose (p, n, 3, 6), H_f (p, n, 3, 3), r (p, n, 3), A (p, 3, 3), mask (p, n),
+    cols (p, 6n))`` of the p tracks that pass, in order (None when none triangulates), over
+    the columns ``cols`` of Σ (its sightings' clones), for :func:`_schur_information` or
+    :func:`_schur_rows`. ok: the point triangulated and its NIS passes the χ² gate of ``3 nᵢ - 3``
     degrees of freedom (nᵢ its sightings); info ``A = H_fᵀ H_f`` (whitened) the pixels'
     information on the point.
 
@@ -218,14 +256,12 @@ def _tracks_information(win: _Window, ds, steps, z, mask, f, ok, V, gate_p, t: i
     ``L Lᵀ = I + M``. A padded sighting enters as zero rows of H_f, H_x and r, which add
     nothing to any of these."""
     g0, n = steps.shape
-    slot = np.searchsorted(win.steps, steps)
-    out_L, out_e = np.zeros((g0, 6 * n, 6 * n)), np.zeros((g0, 6 * n))
-    out_cols = np.zeros((g0, 6 * n), dtype=np.intp)
     out_nis, out_info = np.full(g0, np.inf), np.zeros((g0, 3, 3))
     if not ok.any():
-        return out_L, out_e, out_cols, ok, out_nis, out_info
+        return None, ok, out_nis, out_info
     tri = np.flatnonzero(ok)  # the rest is computed for the points that triangulate
-    slot, z, f, mask = slot[tri], z[tri], f[tri], mask[tri]
+    slot = np.searchsorted(win.steps, steps[tri])
+    z, f, mask = z[tri], f[tri], mask[tri]
     g = len(tri)
     zp, Hp, Hf, _ = track_jacobians(ds.K_s, ds.cam_T_imu, win.clones[slot], f)
     Hp, Hf, r, Vd = compress_stereo(Hp.reshape(g * n, 4, 6), Hf.reshape(g * n, 4, 3),
@@ -236,19 +272,6 @@ def _tracks_information(win: _Window, ds, steps, z, mask, f, ok, V, gate_p, t: i
     Hp = (Hp * w[..., None]).reshape(g, n, 3, 6)
     Hf = (Hf * w[..., None]).reshape(g, n, 3, 3)
     r = (r * w).reshape(g, n, 3)
-    HfT = np.swapaxes(Hf, -1, -2)
-    A = np.einsum("gnia,gnib->gab", Hf, Hf)
-    B = np.swapaxes(HfT @ Hp, 1, 2).reshape(g, 3, 6 * n)  # H_fᵀ H_x, (g, 3, 6n)
-    c = np.einsum("gnia,gni->ga", Hf, r)
-    Ainv = _inv3(A)
-    AiB, Aic = Ainv @ B, np.einsum("gab,gb->ga", Ainv, c)
-    Lam = -np.swapaxes(B, 1, 2) @ AiB
-    diag = np.swapaxes(Hp, -1, -2) @ Hp  # (g, n, 6, 6): H_xᵀ H_x, block diagonal
-    Lam5 = Lam.reshape(g, n, 6, n, 6)
-    k = np.arange(n)
-    Lam5[:, k, :, k, :] += np.swapaxes(diag, 0, 1)
-    eta = (np.swapaxes(Hp, -1, -2) @ r[..., None]).reshape(g, 6 * n) \
-        - np.einsum("gai,ga->gi", B, Aic)
     cols = (6 + 6 * slot[:, :, None] + np.arange(6)).reshape(g, 6 * n)
     Sc = win.Sigma[cols[:, :, None], cols[:, None, :]]  # (g, 6n, 6n)
     HS = (Hp @ Sc.reshape(g, n, 6, 6 * n)).reshape(g, 3 * n, n, 6)  # H_x Σ_c
@@ -269,10 +292,50 @@ def _tracks_information(win: _Window, ds, steps, z, mask, f, ok, V, gate_p, t: i
     dof = 3 * mask.sum(axis=1) - 3
     if gate_p is not None:
         ok[tri] = nis <= np.array([_chi2_ppf(gate_p, int(d)) for d in dof])
-    out_L[tri], out_e[tri], out_cols[tri] = Lam, eta, cols
     out_nis[tri] = nis / dof  # NIS per degree of freedom
+    A = np.einsum("gnia,gnib->gab", Hf, Hf)
     out_info[tri] = A  # the pixels' information on f, clones fixed
-    return out_L, out_e, out_cols, ok, out_nis, out_info
+    keep = ok[tri]  # the whitened rows of the tracks that pass
+    return (Hp[keep], Hf[keep], r[keep], A[keep], mask[keep], cols[keep]), ok, out_nis, out_info
+
+
+def _schur_parts(Hp, Hf, r, A):
+    """``(B = H_fᵀ H_x (g, 3, 6n), A⁻¹ B, A⁻¹ c)`` of whitened tracks
+    (:func:`_tracks_information`)."""
+    g, n = Hp.shape[:2]
+    B = np.swapaxes(np.swapaxes(Hf, -1, -2) @ Hp, 1, 2).reshape(g, 3, 6 * n)
+    Ainv = _inv3(A)
+    return B, Ainv @ B, np.einsum("gab,gb->ga", Ainv, np.einsum("gnia,gni->ga", Hf, r))
+
+
+def _schur_information(Hp, Hf, r, A, mask, cols):
+    """``(Λ (g, 6n, 6n), η (g, 6n), cols)`` of whitened tracks: ``Λ = H_xᵀ H_x - Bᵀ A⁻¹ B``,
+    ``η = H_xᵀ r - Bᵀ A⁻¹ c`` (:func:`_tracks_information`)."""
+    g, n = Hp.shape[:2]
+    B, AiB, Aic = _schur_parts(Hp, Hf, r, A)
+    Lam = -np.swapaxes(B, 1, 2) @ AiB
+    Lam5 = Lam.reshape(g, n, 6, n, 6)
+    k = np.arange(n)
+    Lam5[:, k, :, k, :] += np.swapaxes(np.swapaxes(Hp, -1, -2) @ Hp, 0, 1)  # H_xᵀ H_x
+    eta = (np.swapaxes(Hp, -1, -2) @ r[..., None]).reshape(g, 6 * n) \
+        - np.einsum("gai,ga->gi", B, Aic)
+    return Lam, eta, cols
+
+
+def _schur_rows(Hp, Hf, r, A, mask, cols):
+    """``(G (k, 3, 6n), r̃ (k, 3), cols (k, 6n))``, the rows of the k sightings that exist:
+    ``G = (I - H_f A⁻¹ H_fᵀ) H_x = H_x - H_f A⁻¹ B`` and ``r̃ = r - H_f A⁻¹ c``, whose
+    ``Gᵀ G = Λ`` and ``Gᵀ r̃ = η`` (the projector is symmetric and idempotent): 3 rows per
+    sighting, 3 of each track's redundant."""
+    g, n = Hp.shape[:2]
+    _, AiB, Aic = _schur_parts(Hp, Hf, r, A)
+    G = -Hf.reshape(g, 3 * n, 3) @ AiB
+    G5 = G.reshape(g, n, 3, n, 6)
+    k = np.arange(n)
+    G5[:, k, :, k, :] += np.swapaxes(Hp, 0, 1)
+    rt = r - np.einsum("gnia,ga->gni", Hf, Aic)
+    which = np.nonzero(mask)[0]
+    return G.reshape(g, n, 3, 6 * n)[mask], rt[mask], cols[which]
 
 
 def _information(tracks, N: int):
@@ -286,6 +349,49 @@ def _information(tracks, N: int):
     eta = np.bincount(np.concatenate([c.ravel() for _, _, c in tracks]),
                       weights=np.concatenate([e.ravel() for _, e, _ in tracks]), minlength=N)
     return Lam, eta
+
+
+def _stacked_rows(parts, N: int):
+    """``(G (m, N), r̃ (m,))``: the rows of :func:`_schur_rows` of every part, over all N
+    columns of Σ (a padded sighting's columns are zero, so summing duplicates is exact)."""
+    rows = [_schur_rows(*p) for p in parts]
+    k = sum(len(rt) for _, rt, _ in rows)
+    r = np.concatenate([rt.ravel() for _, rt, _ in rows])
+    rid = np.arange(3 * k).reshape(k, 3)
+    idx, w, at = [], [], 0
+    for G, rt, cols in rows:
+        idx.append((rid[at:at + len(rt), :, None] * N + cols[:, None, :]).ravel())
+        w.append(G.ravel())
+        at += len(rt)
+    G = np.bincount(np.concatenate(idx), weights=np.concatenate(w), minlength=3 * k * N)
+    return G.reshape(3 * k, N), r
+
+
+def _update_rows(win: _Window, G, r, t: int) -> None:
+    """The same EKF update in the Kalman form, for m whitened rows G (m, N), r (m,) fewer than
+    the window's N: ``S = G Σ Gᵀ + I = L Lᵀ``, ``W = L⁻¹ G Σ``, ``Σ⁺ = Σ - Wᵀ W``,
+    ``δ = Wᵀ L⁻¹ r`` (about ``3 m N² + 3 m² N`` flops against the ``4.7 N³`` of
+    :func:`_update`)."""
+    S = win.Sigma
+    U = G @ S
+    try:
+        L = cholesky(U @ G.T + np.eye(len(r)), lower=True, check_finite=False)
+    except LinAlgError as err:
+        raise FilterHealthError(f"step {t}: the innovation covariance of the window update "
+                                f"({len(r)}x{len(r)}) is not positive definite") from err
+    X = solve_triangular(L, np.column_stack([U, r]), lower=True, check_finite=False)
+    W = X[:, :-1]
+    S = S - W.T @ W
+    delta = W.T @ X[:, -1]
+    if not (np.isfinite(delta).all() and np.isfinite(S).all()):
+        raise FilterHealthError(f"step {t}: the state correction is not finite")
+    win.Sigma = 0.5 * (S + S.T)
+    win.retract(delta)
+
+
+def _rows_form_is_cheaper(m: int, N: int) -> bool:
+    """Whether :func:`_update_rows` with m rows costs fewer flops than :func:`_update`."""
+    return 3 * m * N * N + 3 * m * m * N + m**3 / 3 < 14 / 3 * N**3
 
 
 def _update(win: _Window, Lam, eta, t: int) -> None:
@@ -325,12 +431,49 @@ def run_msckf(ds, config: SlamConfig | None = None, window: int = DEFAULT_WINDOW
         return _run(ds, config, int(window), progress, T0)
 
 
+def _triangulate_robustly(ds, win: _Window, steps, z, mask, config, weigh, gross: float):
+    """Triangulate g tracks (steps (g, n), pixels z (g, n, 4), ``mask`` (g, n)) at the
+    window's clones; while a track's worst sighting is a gross error at its point
+    (:func:`sighting_d2` beyond ``gross``), drop it and triangulate the track again (at most
+    ``GROSS_ROUNDS`` times):
+    ``(f (g, 3), ok (g,), mask (g, n))``, ok False where fewer than 2 sightings remain."""
+    poses = win.clones[np.searchsorted(win.steps, steps)]
+    kw = dict(min_depth=config.limits.min_depth, weigh=weigh, sigma_px=config.sigma_px)
+    f, ok, zp = _triangulate(ds.K_s, ds.cam_T_imu, ds.K, ds.b, poses, z, mask, **kw)
+    e = z - zp  # a sighting's NIS is at most its residual against V alone
+    plain = (e[..., 0] ** 2 + e[..., 2] ** 2 + 0.5 * (e[..., 1] + e[..., 3]) ** 2) \
+        / config.sigma_px**2
+    todo = np.flatnonzero(ok & (mask & (plain > gross)).any(axis=1))
+    V = config.sigma_px**2 * np.eye(4)
+    for _ in range(GROSS_ROUNDS):  # the worst sighting of each track beyond the gate, in turn
+        if not len(todo):
+            break
+        k = 6 + 6 * np.searchsorted(win.steps, steps[todo])[..., None, None] + np.arange(6)
+        covs = win.Sigma[np.swapaxes(k, -1, -2), k]  # (., n, 6, 6): each sighting's clone
+        d2 = np.where(mask[todo], sighting_d2(ds.K_s, ds.cam_T_imu, poses[todo], z[todo],
+                                              f[todo], V, covs), -np.inf)
+        worst = np.argmax(d2, axis=1)
+        hit = d2[np.arange(len(todo)), worst] > gross
+        todo, worst = todo[hit], worst[hit]
+        if not len(todo):
+            break
+        mask = mask.copy()
+        mask[todo, worst] = False
+        f[todo], ok[todo] = triangulate_tracks(ds.K_s, ds.cam_T_imu, ds.K, ds.b, poses[todo],
+                                               z[todo], mask[todo], **kw)
+        ok &= mask.sum(axis=1) >= 2
+        todo = todo[ok[todo]]
+    return f, ok, mask
+
+
 def _run(ds, config, window, progress, T0) -> SlamResult:
     twists, tau = check_motion(ds.twists, ds.tau)
     Ws = step_noises(ds, config, tau)
     V = config.sigma_px**2 * np.eye(4)
     gate_p = None if config.gate is None else float(stats.chi2.cdf(config.gate, 4))
     weigh = weight_function(config, d=3)  # a compressed stereo sighting has 3 rows
+    gross = float(config_nis_distribution(config, d=3).ppf(1.0 - SIGHTING_ALPHA))
+    status = np.zeros(len(ds.obs_step), dtype=np.int8)  # landmark_health.STATUS codes
     if T0 is None:
         T0 = ds.gt_poses[0] if ds.gt_poses is not None else np.eye(4)
     win = _Window(T0, config.prior_std)
@@ -351,15 +494,17 @@ def _run(ds, config, window, progress, T0) -> SlamResult:
         win.clone(t)
         ids, z = ds.observations_at(t)
         counts["observations"] += len(ids)
-        for i, zz in zip(ids.tolist(), z, strict=True):
-            tracks.setdefault(i, []).append((t, zz))
-        ended = np.setdiff1d(prev, ids)
+        for j, (i, zz) in enumerate(zip(ids.tolist(), z, strict=True)):
+            tracks.setdefault(i, []).append((t, zz, ds.step_starts[t] + j))
+        ended = set(prev.tolist()).difference(ids.tolist())
         oldest = win.steps[0] if len(win.steps) > window else None
-        use = [int(i) for i in ended]
-        if oldest is not None:
+        use = sorted(ended)
+        if t == T - 1:  # the drive ends: every open track is used now
+            use = list(tracks)
+        elif oldest is not None:
             use += [i for i, obs in tracks.items() if obs[0][0] == oldest and i not in ended]
         t0 = time.perf_counter()
-        lams, etas = [], []  # the information Hᵀ H, Hᵀ r of the step's tracks
+        parts, m = [], 0  # the whitened rows of the step's tracks, and their number
         group = []
         for i in use:
             obs = tracks.pop(i, [])
@@ -372,37 +517,47 @@ def _run(ds, config, window, progress, T0) -> SlamResult:
             n = int(lengths.max())
             ids_g = np.array([i for i, _ in group])
             mask = np.arange(n) < lengths[:, None]
-            st_g = np.array([[s for s, _ in obs] + [obs[-1][0]] * (n - len(obs))
+            st_g = np.array([[o[0] for o in obs] + [obs[-1][0]] * (n - len(obs))
                              for _, obs in group])
+            rows_g = np.array([[o[2] for o in obs] + [-1] * (n - len(obs)) for _, obs in group])
             z_g = np.zeros((len(group), n, 4))
             for k, (_, obs) in enumerate(group):
-                z_g[k, :len(obs)] = [zz for _, zz in obs]
-            f_g, ok_g = triangulate_tracks(ds.K_s, ds.cam_T_imu, ds.K, ds.b,
-                                           win.clones[np.searchsorted(win.steps, st_g)], z_g,
-                                           mask, min_depth=config.limits.min_depth,
-                                           weigh=weigh, sigma_px=config.sigma_px)
-            bucket = (lengths - 1).astype(np.int64)
-            bucket = np.array([int(k).bit_length() for k in bucket])  # 2, 3-4, 5-8, ...
+                z_g[k, :len(obs)] = [o[1] for o in obs]
+            f_g, ok_g, mask = _triangulate_robustly(ds, win, st_g, z_g, mask, config, weigh,
+                                                    gross)
+            bad = (np.arange(n) < lengths[:, None]) & ~mask  # gross errors, dropped
+            counts["rejected_gate"] += int(bad.sum())
+            status[rows_g[bad]] = GATED
+            kept = mask.sum(axis=1)
+            # buckets of 2-4, 5-16, 17-64 sightings
+            bucket = np.array([(int(k).bit_length() + 1) // 2 for k in lengths - 1])
         for b in np.unique(bucket) if group else []:  # padded to the longest of its bucket
             sel = np.flatnonzero(bucket == b)
             nb = int(lengths[sel].max())
-            lam, eta, cols, ok, nis, info = _tracks_information(
+            rows, ok, nis, info = _tracks_information(
                 win, ds, st_g[sel, :nb], z_g[sel, :nb], mask[sel, :nb], f_g[sel],
                 ok_g[sel].copy(), V, gate_p, t, weigh)
-            tri, ln, f = ok_g[sel], lengths[sel], f_g[sel]
+            tri, ln, f, m_sel = ok_g[sel], kept[sel], f_g[sel], mask[sel]
             counts["rejected_geometry"] += int(ln[~tri].sum())
             counts["rejected_gate"] += int(ln[~ok & tri].sum())
             counts["accepted"] += int(ln[ok].sum())
             counts["tracks_used"] += int(ok.sum())
+            status[rows_g[sel][m_sel & ok[:, None]]] = UPDATE
+            status[rows_g[sel][m_sel & (tri & ~ok)[:, None]]] = GATED
             if ok.any():
-                lams.append((lam[ok], eta[ok], cols[ok]))
+                parts.append(rows)
+                m += 3 * int(ln[ok].sum())
                 nis_all.extend(nis[ok].tolist())  # per degree of freedom: expected 1
                 used = ids_g[sel][ok]
                 counts["reinitialized"] += int(np.isfinite(landmarks[used, 0]).sum())
                 landmarks[used] = f[ok]
                 lm_covs[used] = np.linalg.inv(info[ok])
-        if lams:
-            _update(win, *_information(lams, win.Sigma.shape[0]), t)
+        if parts:
+            N = win.Sigma.shape[0]
+            if _rows_form_is_cheaper(m, N):
+                _update_rows(win, *_stacked_rows(parts, N), t)
+            else:
+                _update(win, *_information([_schur_information(*p) for p in parts], N), t)
             update_time[t] = time.perf_counter() - t0
         if oldest is not None:
             win.drop_oldest()
@@ -422,4 +577,4 @@ def _run(ds, config, window, progress, T0) -> SlamResult:
     return SlamResult(poses=poses, pose_covs=covs, landmarks=landmarks, landmark_covs=lm_covs,
                       initialized=np.isfinite(landmarks[:, 0]),
                       nis=np.zeros(0), reprojection=np.zeros(0), state_size=sizes,
-                      stats=counts, update_time=update_time)
+                      stats=counts, update_time=update_time, obs_status=status)

@@ -31,8 +31,8 @@ from .second_order import observation_terms
 from .update import joint_update, observation_nis
 
 __all__ = ["ROBUST_MODELS", "weights", "weight_function", "nis_distribution", "fit_student_t",
-           "gate_threshold", "truncated_mean", "nis_quantiles", "UpdateOutcome",
-           "robust_update"]
+           "gate_threshold", "config_nis_distribution", "truncated_mean", "nis_quantiles",
+           "UpdateOutcome", "robust_update"]
 
 ROBUST_MODELS = ("student-t", "huber")
 _D = 4  # dimension of one stereo residual
@@ -81,6 +81,13 @@ def nis_distribution(kind: str | None = None, param: float | None = None, d: int
         return stats.rv_histogram((mass / mass.sum(), x), density=False)
     raise ValueError(f"nis_distribution: unknown model {kind!r}; expected None or one of "
                      f"{ROBUST_MODELS}")
+
+
+def config_nis_distribution(config, d: int = _D):
+    """:func:`nis_distribution` of a ``SlamConfig``'s pixel model, for residuals of d rows."""
+    if config.robust is None:
+        return nis_distribution(None, None, d)
+    return nis_distribution(config.robust, _param(config), d)
 
 
 def gate_threshold(config) -> float | None:
