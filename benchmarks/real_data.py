@@ -7,7 +7,8 @@ best-fit plane removed: the first IMU frame is not level), the share of observat
 accepts, the mean NIS of the accepted residuals against its expectation behind the gate, and
 the time per file (the whole command: loading, diagnosis, filter; and the filter alone). With
 the MSCKF (``vislam run``'s default filter) the NIS is that of whole tracks per degree of
-freedom (1 expected), with the joint EKF that of each accepted observation (its mean behind
+freedom (against its mean behind each track's gate, ``msckf.gated_nis_per_dof``), with the
+joint EKF that of each accepted observation (its mean behind
 the gate expected). The files:
 
 1. the course's real 03, when its path is given (or found at ``../shared/data/03.npz``);
@@ -150,8 +151,10 @@ def file_row(path: Path, folder: Path) -> dict:
     row["expected_nis"] = expected_nis(SlamConfig(sigma_px=cfg.get("sigma_px", 1.0)))
     row["filter"] = s.get("filter", "ekf")
     if row["mean_nis"] is None and s.get("nis_per_dof") is not None:
-        # the MSCKF scores whole tracks: their NIS per degree of freedom, 1 expected
-        row["mean_nis"], row["expected_nis"] = s["nis_per_dof"], 1.0
+        # the MSCKF scores whole tracks: their NIS per degree of freedom against its mean
+        # behind the gate (the χ² mean truncated at each track's gate, over the tracks used)
+        row["mean_nis"] = s["nis_per_dof"]
+        row["expected_nis"] = s.get("nis_per_dof_expected") or 1.0
     row["applied"] = s["model"].get("applied", [])
     row["model"] = s["model"]["kind"]
     return row

@@ -26,6 +26,7 @@ from vislam_lib.core.slam.msckf import (
     _update,
     _update_rows,
     _Window,
+    gated_nis_per_dof,
     project_out_feature,
     track_jacobians,
     triangulate_tracks,
@@ -164,7 +165,8 @@ def test_msckf_beats_the_joint_ekf_against_ground_truth(drive):
     a_ms, a_ekf = ate(ms.poses, drive.gt_poses).rmse, ate(ekf.poses, drive.gt_poses).rmse
     assert a_ms < 0.6 * a_ekf
     assert ms.stats["accepted"] > 0.85 * ms.stats["observations"]
-    assert 0.8 < ms.stats["nis_per_dof"] < 1.2
+    # the accepted tracks' NIS per dof is its χ² mean behind their gates (measured: 1.005)
+    assert abs(ms.stats["nis_per_dof"] / ms.stats["nis_per_dof_expected"] - 1) < 0.05
     assert ms.initialized.sum() > 0.8 * drive.n_landmarks
     err = np.linalg.norm(ms.landmarks - drive.gt_landmarks, axis=1)[ms.initialized]
     assert np.median(err) < 1.0
@@ -246,3 +248,12 @@ def test_wrong_associations_are_rejected_and_every_observation_gets_a_status():
     assert (s == UNUSED).sum() == c["rejected_geometry"]
     f = outlier_figures(s, ds.gt_outlier)
     assert f["outliers_rejected"] >= 0.99 and f["inliers_kept"] >= 0.96, f
+
+
+def test_gated_nis_mean_matches_sampling():
+    rng = np.random.default_rng(11)
+    for k in (3, 12, 45):
+        x = rng.chisquare(k, 400_000)
+        q = stats.chi2.ppf(0.95, k)
+        assert np.isclose(gated_nis_per_dof(0.95, k), np.mean(x[x <= q]) / k, rtol=3e-3)
+    assert gated_nis_per_dof(None, 7) == 1.0

@@ -189,7 +189,8 @@ def _compute_and_stage(ds, mode, config, poses, progress, figure, outputs: RunOu
             if name == "msckf":
                 res = run_msckf(ds, config, window=window, progress=progress, T0=T0)
                 summary.update(filter="msckf", window=window,
-                               nis_per_dof=res.stats["nis_per_dof"])
+                               nis_per_dof=res.stats["nis_per_dof"],
+                               nis_per_dof_expected=res.stats["nis_per_dof_expected"])
             else:
                 res = run_slam(ds, config, progress=progress, T0=T0)
                 summary.update(filter="ekf", invariant=config.invariant,
@@ -393,8 +394,9 @@ def report(summary: dict) -> list[str]:
                      "(lesson 05).")
     per_dof = g("nis_per_dof")
     if per_dof is not None and not has_gt and mode != "dead-reckoning":
+        exp = g("nis_per_dof_expected") or 1.0
         lines.append(f"mean NIS per degree of freedom {_num(per_dof)} of the accepted feature "
-                     "tracks against 1 expected: the tracks' residuals are "
-                     f"{'larger' if per_dof > 1 else 'smaller'} than the filter predicts "
-                     "(lesson 07).")
+                     f"tracks against {exp:.3f} expected behind the gate (1 without it): the "
+                     f"tracks' residuals are {'larger' if per_dof > exp else 'smaller'} than "
+                     "the filter predicts (lesson 07).")
     return lines

@@ -47,7 +47,7 @@ from .robust import config_nis_distribution, weight_function
 from .update import compress_stereo
 
 __all__ = ["track_jacobians", "triangulate_tracks", "project_out_feature", "run_msckf",
-           "sighting_d2", "DEFAULT_WINDOW", "SIGHTING_ALPHA"]
+           "sighting_d2", "gated_nis_per_dof", "DEFAULT_WINDOW", "SIGHTING_ALPHA"]
 
 DEFAULT_WINDOW = 25  # clones; a track longer than this is used in pieces
 #: a sighting whose residual at its track's triangulated point is beyond the pixel model's
@@ -170,6 +170,16 @@ def project_out_feature(H_x, H_f, r):
 def _chi2_ppf(p: float, dof: int) -> float:
     """χ²_dof quantile at p, remembered (the gate of a track of 3n - 3 rows)."""
     return float(stats.chi2.ppf(p, dof))
+
+
+@lru_cache(maxsize=None)
+def gated_nis_per_dof(p: float | None, dof: int) -> float:
+    """``E[X / k | X ≤ q]`` for ``X ~ χ²_k`` and its gate ``q = F⁻¹(p)`` (k = dof): what a
+    track's NIS per degree of freedom averages behind the gate, ``F_{k+2}(q) / p``
+    (1 without a gate). Short tracks lose the most: 0.88 at k = 3, 0.97 at k = 30 (p 0.95)."""
+    if p is None:
+        return 1.0
+    return float(stats.chi2.cdf(_chi2_ppf(p, dof), dof + 2) / p)
 
 
 class _Window:
@@ -483,7 +493,7 @@ def _run(ds, config, window, progress, T0) -> SlamResult:
     tracks: dict[int, list] = {}
     counts = dict(observations=0, accepted=0, rejected_gate=0, rejected_geometry=0,
                   initialized=0, marginalized=0, reinitialized=0, tracks_used=0)
-    nis_all, sizes = [], np.empty(T, dtype=np.intp)
+    nis_all, expected, sizes = [], [], np.empty(T, dtype=np.intp)
     update_time = np.zeros(T)
     steps = range(T) if progress is None else progress(range(T))
     start = time.perf_counter()
@@ -547,7 +557,8 @@ def _run(ds, config, window, progress, T0) -> SlamResult:
             if ok.any():
                 parts.append(rows)
                 m += 3 * int(ln[ok].sum())
-                nis_all.extend(nis[ok].tolist())  # per degree of freedom: expected 1
+                nis_all.extend(nis[ok].tolist())  # per degree of freedom
+                expected.extend(gated_nis_per_dof(gate_p, 3 * int(k) - 3) for k in ln[ok])
                 used = ids_g[sel][ok]
                 counts["reinitialized"] += int(np.isfinite(landmarks[used, 0]).sum())
                 landmarks[used] = f[ok]
@@ -573,7 +584,8 @@ def _run(ds, config, window, progress, T0) -> SlamResult:
     runtime = time.perf_counter() - start
     counts.update(runtime_s=runtime, update_s=float(update_time.sum()), steps=T,
                   max_state=int(sizes.max()),
-                  nis_per_dof=float(np.mean(nis_all)) if nis_all else float("nan"))
+                  nis_per_dof=float(np.mean(nis_all)) if nis_all else float("nan"),
+                  nis_per_dof_expected=float(np.mean(expected)) if expected else float("nan"))
     return SlamResult(poses=poses, pose_covs=covs, landmarks=landmarks, landmark_covs=lm_covs,
                       initialized=np.isfinite(landmarks[:, 0]),
                       nis=np.zeros(0), reprojection=np.zeros(0), state_size=sizes,

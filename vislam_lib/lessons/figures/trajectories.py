@@ -142,7 +142,9 @@ def run_figure_title(figures: dict, label: str = "estimate") -> str:
     if g("mean_nis") is not None:
         parts.append(f"mean NIS {_merit(g('mean_nis'))} (4 expected before the gate)")
     if g("nis_per_dof") is not None:
-        parts.append(f"mean NIS per dof {_merit(g('nis_per_dof'))} (1 expected)")
+        exp = g("nis_per_dof_expected") or 1.0
+        parts.append(f"mean NIS per dof {_merit(g('nis_per_dof'))} ({exp:.2f} expected "
+                     "behind the gate)")
     return "   ·   ".join(parts)
 
 
