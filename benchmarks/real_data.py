@@ -112,7 +112,8 @@ def goal_check(row: dict) -> dict:
         "gate accepts >= 90%": ("gate_accept_share", lambda x: x >= GOAL["gate_accept_share"]),
         f"mean NIS within 10% of {nis_exp:.2f}": (
             "mean_nis", lambda x: abs(x / nis_exp - 1) <= GOAL["nis_rel"]),
-        "<= 5 s per file": ("runtime_s", lambda x: x <= GOAL["runtime_s"]),
+        # the whole command a student runs (loading, diagnosis, filter, outputs), in-process
+        "<= 5 s per file (the command)": ("wall_s", lambda x: x <= GOAL["runtime_s"]),
     }
     return {name: (row[key], bool(ok(row[key]))) for name, (key, ok) in checks.items()
             if key in row and row[key] is not None}

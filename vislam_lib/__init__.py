@@ -10,7 +10,7 @@ checks this, CONTRIBUTING.md §0 explains it)::
                   lesson datasets
     core          the math a lesson teaches: lie, camera, predict,   numpy, scipy
                   mapping, slam (the joint filter), metrics,
-                  numdiff, errors
+                  numdiff, sym3, errors
     course        release, grading helper, notebook execution        no other room
 
 A student reads ``core``; the library exercises are functions there.

@@ -73,6 +73,12 @@ def test_triangulation_recovers_the_point():
     z[:, 3] = z[:, 1]
     est, ok = triangulate_tracks(K_S, CAM_T_IMU, K, B, poses[None], z[None])
     assert ok[0] and np.linalg.norm(est[0] - f) < 0.05 * np.linalg.norm(f - poses[0, :3, 3])
+    # a far point (150 m, beyond a first stereo sighting's depth limit) is fitted too
+    far = f + np.r_[150.0, 0.0, 0.0]
+    zf = track_jacobians(K_S, CAM_T_IMU, poses, far)[0] + 0.3 * rng.standard_normal((6, 4))
+    zf[:, 3] = zf[:, 1]
+    est_far, ok_far = triangulate_tracks(K_S, CAM_T_IMU, K, B, poses[None], zf[None])
+    assert ok_far[0] and abs(est_far[0, 0] - far[0]) < 0.5 * (far[0] - poses[-1, 0, 3])
     behind = z.copy()
     behind[:, 2] = behind[:, 0] + 5.0  # negative disparity: nothing to start from
     assert not triangulate_tracks(K_S, CAM_T_IMU, K, B, poses[None], behind[None])[1][0]
@@ -169,7 +175,9 @@ def test_msckf_beats_the_joint_ekf_against_ground_truth(drive):
     assert abs(ms.stats["nis_per_dof"] / ms.stats["nis_per_dof_expected"] - 1) < 0.05
     assert ms.initialized.sum() > 0.8 * drive.n_landmarks
     err = np.linalg.norm(ms.landmarks - drive.gt_landmarks, axis=1)[ms.initialized]
-    assert np.median(err) < 1.0
+    sd = np.sqrt(np.trace(ms.landmark_covs[ms.initialized], axis1=1, axis2=2))
+    # far points are fitted too (measured: median 1.00 m over all, 0.84 m where σ < 1 m)
+    assert np.median(err[sd < 1.0]) < 1.0 and np.median(err) < 1.5
 
 
 def test_msckf_is_consistent_over_monte_carlo_runs():

@@ -65,11 +65,12 @@ def test_report_script_refuses_a_missing_file(tmp_path, capsys):
 def test_goal_check_reads_the_thresholds():
     bench = _benchmark()
     ok = bench.goal_check({"altitude_range_m": 20.0, "mean_nis": 4.0, "gate_accept_share": 0.95,
-                           "runtime_s": 3.0})
+                           "wall_s": 3.0})
     assert all(met for _, met in ok.values())
     bad = bench.goal_check({"altitude_range_m": 31.0, "mean_nis": 2.9, "gate_accept_share": 0.89,
-                            "runtime_s": 11.0})
+                            "wall_s": 11.0})
     assert not any(met for _, met in bad.values())
+    assert len(ok) == len(bad) == 4  # the time judged is the whole command's
 
 
 def _tilted_path(tilt=0.05, n=200, bump=0.0):

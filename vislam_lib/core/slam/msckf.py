@@ -37,10 +37,11 @@ from scipy import stats
 from scipy.linalg import LinAlgError, LinAlgWarning, cholesky, lu_factor, lu_solve, solve_triangular
 from threadpoolctl import threadpool_limits
 
-from ..camera import dpi_dq, pi, triangulate
+from ..camera import TriangulationLimits, dpi_dq, pi, triangulate
 from ..errors import FilterHealthError, InputError
 from ..lie import adjoint, exp_se3, hat, inv_se3
 from ..predict import check_motion
+from ..sym3 import inv_sym3, solve_sym3
 from .config import SlamConfig, SlamResult, step_noises
 from .landmark_health import GATED, UPDATE
 from .robust import config_nis_distribution, weight_function
@@ -55,6 +56,8 @@ DEFAULT_WINDOW = 25  # clones; a track longer than this is used in pieces
 #: its track before the track is used
 SIGHTING_ALPHA = 1e-3
 GROSS_ROUNDS = 3  # at most this many gross errors are taken out of one track
+#: a start for the multi-view fit from any positive disparity: a far point is fitted too
+_START_LIMITS = TriangulationLimits(min_disparity=1e-3, min_depth=0.0, max_depth=np.inf)
 
 
 def track_jacobians(K_s, cam_T_imu, poses, f):
@@ -94,7 +97,7 @@ def _triangulate(K_s, cam_T_imu, K, b, poses, z, mask=None, iterations: int = 4,
     mask = np.ones(z.shape[:2], dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
     best = np.argmax(np.where(mask, z[..., 0] - z[..., 2], -np.inf), axis=1)
     zb, Tb = z[np.arange(g), best], poses[np.arange(g), best]
-    p_c, _, ok = triangulate(zb, K, b)
+    p_c, _, ok = triangulate(zb, K, b, _START_LIMITS)
     p_c[~ok] = (0.0, 0.0, 10.0)  # a finite stand-in, never reported (ok stays False)
     imu_T_cam = inv_se3(cam_T_imu)
     s = p_c @ imu_T_cam[:3, :3].T + imu_T_cam[:3, 3]  # IMU frame
@@ -107,7 +110,7 @@ def _triangulate(K_s, cam_T_imu, K, b, poses, z, mask=None, iterations: int = 4,
         J = (H_f * wi[..., None, None]).reshape(g, -1, 3)
         JtJ = np.swapaxes(J, 1, 2) @ H_f.reshape(g, -1, 3) + 1e-12 * np.eye(3)
         Jtr = np.einsum("gmi,gm->gi", J, (z - zp).reshape(g, -1))
-        step = _solve3(JtJ, Jtr)
+        step = solve_sym3(JtJ, Jtr)
         f = f + step
         if np.abs(step).max() < 1e-9 * max(1.0, np.abs(f).max()):
             break
@@ -138,21 +141,7 @@ def sighting_d2(K_s, cam_T_imu, poses, z, f, V, pose_covs=None):
     S = np.zeros((len(r), 3, 3)) + np.diag(Vd)  # V is σ²I in the MSCKF: one diagonal
     if pose_covs is not None:
         S = S + Hp @ np.asarray(pose_covs).reshape(-1, 6, 6) @ np.swapaxes(Hp, 1, 2)
-    return np.einsum("ki,ki->k", r, _solve3(S, r)).reshape(shape)
-
-
-def _solve3(A, b):
-    """Solve the symmetric 3 x 3 systems A (g, 3, 3) x = b (g, 3) by the adjugate (one
-    vectorized expression instead of g small LU calls)."""
-    a, bb, c = A[:, 0, 0], A[:, 0, 1], A[:, 0, 2]
-    d, e, f = A[:, 1, 1], A[:, 1, 2], A[:, 2, 2]
-    adj = np.stack([d * f - e * e, c * e - bb * f, bb * e - c * d,
-                    a * f - c * c, bb * c - a * e, a * d - bb * bb], axis=-1)
-    det = a * adj[:, 0] + bb * adj[:, 1] + c * adj[:, 2]
-    x0 = adj[:, 0] * b[:, 0] + adj[:, 1] * b[:, 1] + adj[:, 2] * b[:, 2]
-    x1 = adj[:, 1] * b[:, 0] + adj[:, 3] * b[:, 1] + adj[:, 4] * b[:, 2]
-    x2 = adj[:, 2] * b[:, 0] + adj[:, 4] * b[:, 1] + adj[:, 5] * b[:, 2]
-    return np.stack([x0, x1, x2], axis=-1) / det[:, None]
+    return np.einsum("ki,ki->k", r, solve_sym3(S, r)).reshape(shape)
 
 
 def project_out_feature(H_x, H_f, r):
@@ -230,17 +219,6 @@ class _Window:
         return A @ self.Sigma[:6, :6] @ A.T
 
 
-def _inv3(A):
-    """Inverses of the symmetric 3 x 3 matrices A (g, 3, 3), by the adjugate."""
-    a, bb, c = A[:, 0, 0], A[:, 0, 1], A[:, 0, 2]
-    d, e, f = A[:, 1, 1], A[:, 1, 2], A[:, 2, 2]
-    adj = np.stack([d * f - e * e, c * e - bb * f, bb * e - c * d,
-                    c * e - bb * f, a * f - c * c, bb * c - a * e,
-                    bb * e - c * d, bb * c - a * e, a * d - bb * bb], axis=-1)
-    det = a * adj[:, 0] + bb * adj[:, 1] + c * adj[:, 2]
-    return adj.reshape(-1, 3, 3) / det[:, None, None]
-
-
 def _tracks_information(win: _Window, ds, steps, z, mask, f, ok, V, gate_p, t: int = 0,
                         weigh=None):
     """The information of g tracks' projected, whitened rows, padded to n sightings (steps
@@ -298,7 +276,7 @@ def _tracks_information(win: _Window, ds, steps, z, mask, f, ok, V, gate_p, t: i
     y, F = Y[..., 0], Y[..., 1:]
     Fy = np.einsum("gma,gm->ga", F, y)
     nis = np.einsum("gm,gm->g", y, y) - np.einsum(
-        "ga,ga->g", Fy, np.einsum("gab,gb->ga", _inv3(np.swapaxes(F, 1, 2) @ F), Fy))
+        "ga,ga->g", Fy, np.einsum("gab,gb->ga", inv_sym3(np.swapaxes(F, 1, 2) @ F), Fy))
     dof = 3 * mask.sum(axis=1) - 3
     if gate_p is not None:
         ok[tri] = nis <= np.array([_chi2_ppf(gate_p, int(d)) for d in dof])
@@ -314,7 +292,7 @@ def _schur_parts(Hp, Hf, r, A):
     (:func:`_tracks_information`)."""
     g, n = Hp.shape[:2]
     B = np.swapaxes(np.swapaxes(Hf, -1, -2) @ Hp, 1, 2).reshape(g, 3, 6 * n)
-    Ainv = _inv3(A)
+    Ainv = inv_sym3(A)
     return B, Ainv @ B, np.einsum("gab,gb->ga", Ainv, np.einsum("gnia,gni->ga", Hf, r))
 
 
@@ -443,34 +421,35 @@ def run_msckf(ds, config: SlamConfig | None = None, window: int = DEFAULT_WINDOW
 
 def _triangulate_robustly(ds, win: _Window, steps, z, mask, config, weigh, gross: float):
     """Triangulate g tracks (steps (g, n), pixels z (g, n, 4), ``mask`` (g, n)) at the
-    window's clones; while a track's worst sighting is a gross error at its point
-    (:func:`sighting_d2` beyond ``gross``), drop it and triangulate the track again (at most
-    ``GROSS_ROUNDS`` times):
+    window's clones; while the sighting farthest from a track's point is a gross error there
+    (its :func:`sighting_d2` beyond ``gross``), drop it and triangulate the track again (at
+    most ``GROSS_ROUNDS`` times):
     ``(f (g, 3), ok (g,), mask (g, n))``, ok False where fewer than 2 sightings remain."""
     poses = win.clones[np.searchsorted(win.steps, steps)]
     kw = dict(min_depth=config.limits.min_depth, weigh=weigh, sigma_px=config.sigma_px)
     f, ok, zp = _triangulate(ds.K_s, ds.cam_T_imu, ds.K, ds.b, poses, z, mask, **kw)
-    e = z - zp  # a sighting's NIS is at most its residual against V alone
-    plain = (e[..., 0] ** 2 + e[..., 2] ** 2 + 0.5 * (e[..., 1] + e[..., 3]) ** 2) \
-        / config.sigma_px**2
-    todo = np.flatnonzero(ok & (mask & (plain > gross)).any(axis=1))
     V = config.sigma_px**2 * np.eye(4)
-    for _ in range(GROSS_ROUNDS):  # the worst sighting of each track beyond the gate, in turn
+    todo = np.flatnonzero(ok)
+    for _ in range(GROSS_ROUNDS):  # the sighting farthest from its point, if a gross error
+        e = z[todo] - zp[todo]  # its NIS is at most its residual against V alone
+        plain = np.where(mask[todo], e[..., 0] ** 2 + e[..., 2] ** 2
+                         + 0.5 * (e[..., 1] + e[..., 3]) ** 2, -np.inf) / config.sigma_px**2
+        worst = np.argmax(plain, axis=1)
+        cand = plain[np.arange(len(todo)), worst] > gross
+        todo, worst = todo[cand], worst[cand]
         if not len(todo):
             break
-        k = 6 + 6 * np.searchsorted(win.steps, steps[todo])[..., None, None] + np.arange(6)
-        covs = win.Sigma[np.swapaxes(k, -1, -2), k]  # (., n, 6, 6): each sighting's clone
-        d2 = np.where(mask[todo], sighting_d2(ds.K_s, ds.cam_T_imu, poses[todo], z[todo],
-                                              f[todo], V, covs), -np.inf)
-        worst = np.argmax(d2, axis=1)
-        hit = d2[np.arange(len(todo)), worst] > gross
-        todo, worst = todo[hit], worst[hit]
+        k = 6 + 6 * np.searchsorted(win.steps, steps[todo, worst])[:, None, None] + np.arange(6)
+        cov = win.Sigma[np.swapaxes(k, -1, -2), k]  # (., 6, 6): the sighting's clone
+        d2 = sighting_d2(ds.K_s, ds.cam_T_imu, poses[todo, worst][:, None],
+                         z[todo, worst][:, None], f[todo], V, cov[:, None])[:, 0]
+        todo, worst = todo[d2 > gross], worst[d2 > gross]
         if not len(todo):
             break
         mask = mask.copy()
         mask[todo, worst] = False
-        f[todo], ok[todo] = triangulate_tracks(ds.K_s, ds.cam_T_imu, ds.K, ds.b, poses[todo],
-                                               z[todo], mask[todo], **kw)
+        f[todo], ok[todo], zp[todo] = _triangulate(ds.K_s, ds.cam_T_imu, ds.K, ds.b,
+                                                   poses[todo], z[todo], mask[todo], **kw)
         ok &= mask.sum(axis=1) >= 2
         todo = todo[ok[todo]]
     return f, ok, mask

@@ -15,6 +15,7 @@ import numpy as np
 
 from ...core.camera import dpi_dq, stereo_matrix
 from ...core.lie import exp_se3, inv_se3, log_se3, odot
+from ...core.sym3 import inv_sym3
 from ...data import Dataset
 from .motion import compose_steps, relative_poses
 from .pairs import FramePairs, frame_pairs
@@ -222,7 +223,7 @@ def _normal_equations(prob: _TwoViewProblem, res: _Residuals) -> _NormalEquation
     Hdd = wT(J1d) @ J1d
     gp = np.einsum("nij,nj->ni", wT(J0p), r0) + np.einsum("nij,nj->ni", wT(J1p), r1)
     gd = np.einsum("nij,nj->ni", wT(J1d), r1)
-    Hpp_inv = np.linalg.inv(Hpp)
+    Hpp_inv = inv_sym3(Hpp)
     HdpHi = np.swapaxes(Hpd, 1, 2) @ Hpp_inv  # (n, 6, 3)
     S = prob.reduce(Hdd - HdpHi @ Hpd)
     b = prob.reduce(gd - np.einsum("nij,nj->ni", HdpHi, gp))
