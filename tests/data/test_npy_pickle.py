@@ -171,3 +171,26 @@ def test_bytes_in_memory_are_not_needed():
     from vislam_lib.data.npy_pickle import SafeUnpickler
 
     np.testing.assert_array_equal(SafeUnpickler(buf, "mem").load(), np.arange(3))
+
+
+def test_the_command_line_takes_the_optical_reading(drive, tmp_path):
+    """``vislam run FILE.npy --extrinsic optical`` forces the reading the check would choose
+    for a body-frame camera (the same trajectory), and a reading the format has not is a
+    one-line error naming the flag."""
+    import json
+
+    from tests.cli.cli_helpers import call, one_line
+
+    path = save_npy(tmp_path / "b.npy", drive, camera_frame="body")
+    runs = {}
+    for how in ("auto", "optical"):
+        code, _, err = call(["run", path, "--out", tmp_path / how, "--no-progress",
+                             "--extrinsic", how, "--model", "report"])
+        assert code == 0, err
+        runs[how] = (tmp_path / how / "trajectory.tum").read_text()
+    assert runs["auto"] == runs["optical"]
+    summary = json.loads((tmp_path / "optical" / "summary.json").read_text())
+    assert summary["extrinsic"] == {"reading": "optical", "forced": True}
+    code, _, err = call(["run", path, "--out", tmp_path / "fc", "--no-progress",
+                         "--extrinsic", "flip_camera"])
+    assert code == 2 and "extrinsic" in one_line(err)

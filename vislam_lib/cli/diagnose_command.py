@@ -36,9 +36,19 @@ def add_diagnose(sub) -> None:
         "file's own noise). --json prints the diagnosis that vislam run --model takes.")
     p.add_argument("file", help="the data file (.npz, or the newest year's .npy)")
     p.add_argument("--json", action="store_true", help="print the diagnosis as JSON")
-    p.add_argument("--extrinsic", choices=["auto", "raw", "flip"], default="auto",
-                   help="imu_T_cam as stored, flipped, or whichever is consistent (default)")
+    add_extrinsic_argument(p)
     p.set_defaults(func=_cmd_diagnose)
+
+
+def add_extrinsic_argument(p) -> None:
+    """``--extrinsic``: which reading of the file's stored extrinsic to use."""
+    from ..data.extrinsic import EXTRINSIC_READINGS
+
+    p.add_argument("--extrinsic", choices=["auto", *EXTRINSIC_READINGS], default="auto",
+                   help="the stored imu_T_cam as is (raw), flipped on the IMU side (flip) or the "
+                   "camera side (flip_camera), its camera frame turned into the optical one "
+                   "(optical: the newest year's convention), or whichever makes the file "
+                   "self-consistent (auto, the default)")
 
 
 def _cmd_diagnose(args) -> int:

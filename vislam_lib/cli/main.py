@@ -22,7 +22,12 @@ import sys
 from pathlib import Path
 
 from ..core.slam.msckf import DEFAULT_WINDOW
-from .diagnose_command import add_diagnose, add_model_argument, choose_model
+from .diagnose_command import (
+    add_diagnose,
+    add_extrinsic_argument,
+    add_model_argument,
+    choose_model,
+)
 
 __all__ = ["main", "build_parser", "rpe_name", "EXIT_CODES"]
 
@@ -108,8 +113,7 @@ def _add_run(sub) -> None:
     p.add_argument("--out", default="out", help="output folder (default: out)")
     p.add_argument("--poses", choices=["dead-reckoning", "ground-truth"], default="dead-reckoning",
                    help="poses for --mode mapping (ground-truth needs a file with ground truth)")
-    p.add_argument("--extrinsic", choices=["auto", "raw", "flip"], default="auto",
-                   help="imu_T_cam as stored, flipped, or whichever is consistent (default)")
+    add_extrinsic_argument(p)
     p.add_argument("--sigma-px", type=_positive, default=None,
                    help="pixel noise std (default: the file's simulator value, else 2 px on real "
                    "data)")

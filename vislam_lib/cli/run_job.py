@@ -165,6 +165,10 @@ def _compute_and_stage(ds, mode, config, poses, progress, figure, outputs: RunOu
         dr, dr_covs = dead_reckoning(ds.twists, ds.tau, W=motion_noise(sv, sw, ds.tau), T0=T0)
         summary = {"mode": mode, "data": ds.name, "steps": ds.n_steps,
                    "duration_s": ds.duration}
+        check = (ds.meta or {}).get("extrinsic_check")
+        if check:  # the reading of the stored extrinsic used, and whether it was forced
+            summary["extrinsic"] = {"reading": check["choice"],
+                                    "forced": bool(check.get("forced", False))}
         landmarks = covs = None
         if mode == "dead-reckoning":
             est, est_covs = dr, dr_covs
