@@ -1,6 +1,7 @@
 """The filters against the batch optimum on simulated drives (issue figures of lesson 07).
 
     python benchmarks/filter_vs_batch.py [--seeds 10] [--steps 1000] [--mc 25] [--mc-steps 500]
+        [--only "invariant MSCKF" ...] [--skip-accuracy]
 
 Part 1, accuracy: on ``--seeds`` default drives (``vislam simulate --seed N``: σ_px 1,
 σ_v 0.3 m/s, σ_ω 0.05 rad/s), every estimator with the true noise levels: the standard EKF,
@@ -44,14 +45,14 @@ def run_filter(ds, kw):
     return run_slam(ds, SlamConfig(sigma_px=1.0, **kw))
 
 
-def accuracy(seeds, steps):
+def accuracy(seeds, steps, filters=FILTERS):
     from vislam_lib.optimum import batch_optimum
 
-    rows = {name: [] for name in [*FILTERS, "batch optimum"]}
+    rows = {name: [] for name in [*filters, "batch optimum"]}
     times = {name: [] for name in rows}
     for seed in seeds:
         ds = simulate(n_steps=steps, seed=seed)
-        for name, kw in FILTERS.items():
+        for name, kw in filters.items():
             t = time.process_time()
             r = run_filter(ds, kw)
             times[name].append(time.process_time() - t)
@@ -72,11 +73,11 @@ def accuracy(seeds, steps):
               f"{np.mean(times[name]):8.1f}s")
 
 
-def consistency(runs, steps):
+def consistency(runs, steps, filters=FILTERS):
     lo, hi = nees_band(6, runs)
     print(f"\nMonte Carlo: {runs} runs x {steps} steps; 95 % band of the 6-dof ANEES: "
           f"[{lo:.2f}, {hi:.2f}]")
-    for name, kw in FILTERS.items():
+    for name, kw in filters.items():
         fn = functools.partial(slam_nees_run, n_steps=steps, **kw)
         t = time.perf_counter()
         out = run_monte_carlo(fn, list(range(100, 100 + runs)))
@@ -93,10 +94,13 @@ def main():
     p.add_argument("--mc", type=int, default=25)
     p.add_argument("--mc-steps", type=int, default=500)
     p.add_argument("--skip-accuracy", action="store_true")
+    p.add_argument("--only", nargs="+", choices=list(FILTERS), metavar="FILTER",
+                   help=f"run only these filters (of {', '.join(FILTERS)}); the batch always")
     a = p.parse_args()
+    filters = {k: FILTERS[k] for k in a.only} if a.only else FILTERS
     if not a.skip_accuracy:
-        accuracy(range(a.seeds), a.steps)
-    consistency(a.mc, a.mc_steps)
+        accuracy(range(a.seeds), a.steps, filters)
+    consistency(a.mc, a.mc_steps, filters)
 
 
 if __name__ == "__main__":

@@ -18,9 +18,10 @@
    its state has all 3006 dimensions from the first step).
 5. Peak memory: the process's peak RSS after each part, and the filter's own peak allocation
    (tracemalloc, the dataset excluded) on one run.
-6. ``vislam run``'s estimators on the real 03 and the long set: the default invariant MSCKF
-   (targets: real 03 <= 3 s, long <= 15 s), the joint EKF, the fixed-lag smoother (1 s lag)
-   and the batch optimum, wall times.
+6. ``vislam run``'s estimators on the real 03 (with the report's model, σ_px 2, and with the
+   file's measured model, ``vislam run``'s default there) and the long set: the default
+   invariant MSCKF (targets: real 03 <= 3 s, long <= 15 s), the joint EKF, the fixed-lag
+   smoother (1 s lag) and the batch optimum, wall times.
 
 Usage (from the project root; the default path is ``../shared/data/03.npz``)::
 
@@ -189,6 +190,25 @@ def dense_speedup(long_ds, dense_steps: int, first: int = 200, landmarks: int = 
     return out
 
 
+def measured_03(ds):
+    """``(dataset, config)`` of ``vislam run``'s default on a file without ground truth: the
+    file's measured model (its diagnosis's corrections and noise; CONTRIBUTING.md §7), or None
+    when the diagnosis fails."""
+    from dataclasses import replace
+
+    from vislam_lib.core.errors import InputError
+    from vislam_lib.experiments.corrections import measured_model
+    from vislam_lib.experiments.diagnose import diagnose
+
+    try:
+        corr, m = measured_model(diagnose(ds))
+    except (InputError, np.linalg.LinAlgError):
+        return None
+    cfg = replace(slam.SlamConfig(invariant=True), sigma_px=m.sigma_px, sigma_v=m.sigma_v,
+                  sigma_w=m.sigma_w, robust=m.robust)
+    return corr.apply(ds), cfg
+
+
 def estimator_times(ds, cfg, target: float) -> dict:
     """Wall times (s) of the default MSCKF (with its target), the joint EKF, the fixed-lag
     smoother (1 s lag) and the batch optimum on one dataset (the last two with GTSAM)."""
@@ -318,6 +338,10 @@ def main(argv=None) -> int:
         sets = []
         if traced_ds is not None and traced_ds.name == Path(args.real).stem:
             sets.append(("real 03", traced_ds, traced_cfg, TARGETS["msckf_real_03"]))
+            measured = measured_03(traced_ds)  # what vislam run runs on it by default
+            if measured is not None:
+                sets.append(("real 03, its measured model", *measured,
+                             TARGETS["msckf_real_03"]))
         if long_ds is not None:
             sets.append(("long", long_ds, slam.SlamConfig(), TARGETS["msckf_long"]))
         report["estimators"] = {name: estimator_times(ds, cfg, target)
