@@ -167,34 +167,27 @@ class _TwistFit:
         model = _model_from_vector(theta, self.free, self.base)
         return self.xi - corrected_twists(self.ds, model, self.u_dot)
 
-    def solve(self, rows, scale, theta_start, iterations=30, J=None):
-        """:func:`_irls` over the steps ``rows``, residuals divided by ``scale`` (6,). ``J``
-        (len(rows) * 6, p): a Jacobian held fixed (a chord method: the same minimum, as the
-        residuals are exact; for refits near a known solution) instead of one per step."""
+    def solve(self, rows, scale, theta_start, iterations=30):
+        """:func:`_irls` over the steps ``rows``, residuals divided by ``scale`` (6,)."""
         def fun(theta):
             return (self.residuals(theta)[rows] / scale).ravel()
 
         if not len(theta_start):
             r = fun(theta_start)
             return theta_start, r, np.zeros((r.size, 0)), np.ones(r.size), 0.5 * float(r @ r)
-        jac = (lambda th: _scaled_jacobian(fun, th, self.x_scale)) if J is None else \
-            (lambda th: J)
-        return _irls(fun, jac, theta_start, self.x_scale, self.huber, iterations=iterations)
+        return _irls(fun, lambda th: _scaled_jacobian(fun, th, self.x_scale), theta_start,
+                     self.x_scale, self.huber, iterations=iterations)
 
 
 def _bootstrap_sigma(fit: _TwistFit, idx, scale, theta, bootstrap, block, rng) -> np.ndarray:
     """(p,) 1σ of θ over ``bootstrap`` refits on resampled blocks of ``block`` used steps."""
     rng = np.random.default_rng(rng)
     nb = max(1, len(idx) // block)
-    # the Jacobian at θ of every used step's residuals, held fixed in the refits
-    J = _scaled_jacobian(lambda th: (fit.residuals(th)[idx] / scale).ravel(), theta,
-                         fit.x_scale).reshape(len(idx), 6, -1)
     draws = []
     for _ in range(bootstrap):
         starts = rng.integers(0, max(1, len(idx) - block + 1), nb)
-        at = (starts[:, None] + np.arange(block)).ravel() % len(idx)
-        draws.append(fit.solve(idx[at], scale, theta, iterations=8,
-                               J=J[at].reshape(-1, J.shape[-1]))[0])
+        rows = idx[(starts[:, None] + np.arange(block)).ravel() % len(idx)]
+        draws.append(fit.solve(rows, scale, theta, iterations=8)[0])
     return np.std(np.array(draws), axis=0, ddof=1)
 
 
