@@ -90,8 +90,9 @@ def triangulate_tracks(K_s, cam_T_imu, K, b, poses, z, mask=None, iterations: in
 
 
 def _triangulate(K_s, cam_T_imu, K, b, poses, z, mask=None, iterations: int = 4,
-                 min_depth: float = 1.0, weigh=None, sigma_px: float = 1.0):
-    """:func:`triangulate_tracks`, also returning the predicted pixels (g, n, 4) at f."""
+                 min_depth: float = 1.0, weigh=None, sigma_px: float = 1.0, C=None):
+    """:func:`triangulate_tracks`, also returning the predicted pixels (g, n, 4) at f;
+    ``C`` (g, n, 4, 4): the optical_T_world of each sighting, when known."""
     z = np.asarray(z, dtype=float)
     g = len(z)
     mask = np.ones(z.shape[:2], dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
@@ -102,7 +103,8 @@ def _triangulate(K_s, cam_T_imu, K, b, poses, z, mask=None, iterations: int = 4,
     imu_T_cam = inv_se3(cam_T_imu)
     s = p_c @ imu_T_cam[:3, :3].T + imu_T_cam[:3, 3]  # IMU frame
     f = np.einsum("gij,gj->gi", Tb[:, :3, :3], s) + Tb[:, :3, 3]
-    C = np.asarray(cam_T_imu) @ inv_se3(poses)  # optical_T_world of each sighting
+    if C is None:  # optical_T_world of each sighting
+        C = np.asarray(cam_T_imu) @ inv_se3(poses)
     w = mask.astype(float)  # absent sightings weigh nothing
     for _ in range(iterations):
         zp, H_f, _ = _point_pixels(K_s, C, f)
@@ -261,7 +263,9 @@ def _tracks_information(win: _Window, ds, steps, z, mask, f, ok, V, gate_p, t: i
     Hf = (Hf * w[..., None]).reshape(g, n, 3, 3)
     r = (r * w).reshape(g, n, 3)
     cols = (6 + 6 * slot[:, :, None] + np.arange(6)).reshape(g, 6 * n)
-    Sc = win.Sigma[cols[:, :, None], cols[:, None, :]]  # (g, 6n, 6n)
+    c = len(win.clones)  # Σ_c of each track, gathered by 6 x 6 clone blocks: (g, 6n, 6n)
+    blocks = win.Sigma[6:, 6:].reshape(c, 6, c, 6)[slot[:, :, None], :, slot[:, None, :], :]
+    Sc = np.swapaxes(blocks, 2, 3).reshape(g, 6 * n, 6 * n)
     HS = (Hp @ Sc.reshape(g, n, 6, 6 * n)).reshape(g, 3 * n, n, 6)  # H_x Σ_c
     M = np.swapaxes(np.swapaxes(HS, 1, 2) @ np.swapaxes(Hp, -1, -2), 1, 2)  # H_x Σ_c H_xᵀ
     M = np.ascontiguousarray(M).reshape(g, 3 * n, 3 * n)
@@ -425,9 +429,11 @@ def _triangulate_robustly(ds, win: _Window, steps, z, mask, config, weigh, gross
     (its :func:`sighting_d2` beyond ``gross``), drop it and triangulate the track again (at
     most ``GROSS_ROUNDS`` times):
     ``(f (g, 3), ok (g,), mask (g, n))``, ok False where fewer than 2 sightings remain."""
-    poses = win.clones[np.searchsorted(win.steps, steps)]
+    slot = np.searchsorted(win.steps, steps)
+    poses = win.clones[slot]
+    C = (np.asarray(ds.cam_T_imu) @ inv_se3(win.clones))[slot]  # optical_T_world
     kw = dict(min_depth=config.limits.min_depth, weigh=weigh, sigma_px=config.sigma_px)
-    f, ok, zp = _triangulate(ds.K_s, ds.cam_T_imu, ds.K, ds.b, poses, z, mask, **kw)
+    f, ok, zp = _triangulate(ds.K_s, ds.cam_T_imu, ds.K, ds.b, poses, z, mask, C=C, **kw)
     V = config.sigma_px**2 * np.eye(4)
     todo = np.flatnonzero(ok)
     for _ in range(GROSS_ROUNDS):  # the sighting farthest from its point, if a gross error
@@ -449,7 +455,8 @@ def _triangulate_robustly(ds, win: _Window, steps, z, mask, config, weigh, gross
         mask = mask.copy()
         mask[todo, worst] = False
         f[todo], ok[todo], zp[todo] = _triangulate(ds.K_s, ds.cam_T_imu, ds.K, ds.b,
-                                                   poses[todo], z[todo], mask[todo], **kw)
+                                                   poses[todo], z[todo], mask[todo],
+                                                   C=C[todo], **kw)
         ok &= mask.sum(axis=1) >= 2
         todo = todo[ok[todo]]
     return f, ok, mask
