@@ -96,8 +96,7 @@ def gate_threshold(config) -> float | None:
     false-alarm rate under the model the filter assumes)."""
     if config.gate is None or config.robust is None:
         return config.gate
-    p = stats.chi2.cdf(config.gate, _D)
-    return float(nis_distribution(config.robust, _param(config)).ppf(p))
+    return float(config_nis_distribution(config).ppf(stats.chi2.cdf(config.gate, _D)))
 
 
 def truncated_mean(dist, gate: float | None) -> float:
