@@ -178,8 +178,13 @@ def test_the_command_line_takes_the_optical_reading(drive, tmp_path):
     for a body-frame camera (the same trajectory), and a reading the format has not is a
     one-line error naming the flag."""
     import json
+    from contextlib import redirect_stderr, redirect_stdout
 
-    from tests.cli.cli_helpers import call, one_line
+    def call(argv):
+        err = io.StringIO()
+        with redirect_stdout(io.StringIO()), redirect_stderr(err):
+            code = cli.main([str(a) for a in argv])
+        return code, None, err.getvalue()
 
     path = save_npy(tmp_path / "b.npy", drive, camera_frame="body")
     runs = {}
@@ -193,4 +198,5 @@ def test_the_command_line_takes_the_optical_reading(drive, tmp_path):
     assert summary["extrinsic"] == {"reading": "optical", "forced": True}
     code, _, err = call(["run", path, "--out", tmp_path / "fc", "--no-progress",
                          "--extrinsic", "flip_camera"])
-    assert code == 2 and "extrinsic" in one_line(err)
+    lines = [line for line in err.splitlines() if line.strip()]
+    assert code == 2 and len(lines) == 1 and "extrinsic" in lines[0], err
