@@ -192,6 +192,22 @@ def test_the_figure_shows_the_figures_of_merit_a_top_down_and_a_time_panel(slam_
     assert {"ground truth", "dead reckoning", "SLAM"} <= labels
 
 
+def test_far_landmarks_do_not_shrink_the_drive(drive):
+    """A map with points kilometres away (far tracks are fitted): the top-down view stays the
+    drive's, with a margin, and the legend says how many points lie beyond it."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    ds = load(drive, quiet=True)
+    p = ds.gt_poses[:, :2, 3]
+    extent = float((p.max(axis=0) - p.min(axis=0)).max())
+    lm = np.r_[ds.gt_landmarks[:50], [[5e4, -3e4, 2.0], [np.nan, np.nan, np.nan]]]
+    fig = draw_run_figure(ds, ds.gt_poses, landmarks=lm, label="SLAM")
+    FigureCanvasAgg(fig).draw()
+    top = fig.axes[0]
+    assert max(np.ptp(top.get_xlim()), np.ptp(top.get_ylim())) < 3 * extent + 100
+    assert any("beyond the view" in line.get_label() for line in top.lines)
+
+
 # ---------------------------------------------------------------- without ground truth
 def test_a_file_without_ground_truth_prints_n_a_and_writes_no_ground_truth(tmp_path,
                                                                          no_gt_drive):

@@ -168,14 +168,22 @@ def draw_run_figure(ds, est, dead_reckoning=None, landmarks=None, covs=None,
     fig = Figure(figsize=(13, 6.2), layout="constrained")
     grid = fig.add_gridspec(2, 2, width_ratios=(1.1, 1))
     top = fig.add_subplot(grid[:, 0])
+    # the view is the drive's, with a margin: far landmarks would shrink the drive to a dot
+    xy = np.concatenate([np.asarray(p, dtype=float)[:, :2, 3] for p in trajs.values()])
+    lo, hi = xy.min(axis=0), xy.max(axis=0)
+    pad = max(0.1 * float((hi - lo).max()), 20.0)
+    lo, hi = lo - pad, hi + pad
     if landmarks is not None:
         lm = np.asarray(landmarks, dtype=float)
         lm = lm[np.isfinite(lm[:, 0])]
-        # the map does not set the view (far landmarks would shrink the drive to a dot)
+        out = int(np.sum(np.any((lm[:, :2] < lo) | (lm[:, :2] > hi), axis=1)))
         top.plot(lm[:, 0], lm[:, 1], ".", color="tab:green", ms=2, alpha=0.5,
-                 label=f"map ({len(lm)} landmarks)", scalex=False, scaley=False)
+                 label=f"map ({len(lm)} landmarks" + (f", {out} beyond the view)" if out
+                                                      else ")"), scalex=False, scaley=False)
     for name, poses in trajs.items():
         draw_trajectory_2d(top, poses, name, covs=covs if name == label else None)
+    top.set_xlim(lo[0], hi[0])
+    top.set_ylim(lo[1], hi[1])
     top.set_xlabel("x (m)")
     top.set_ylabel("y (m)")
     top.set_aspect("equal", adjustable="datalim")
