@@ -9,10 +9,17 @@ import pytest
 from vislam_lib.core.errors import InputError
 from vislam_lib.core.lie import adjoint, exp_se3, exp_so3, hat, log_se3
 from vislam_lib.core.metrics import altitude_ranges
+from vislam_lib.core.numdiff import fd_jacobian
 from vislam_lib.core.predict import gyro_bias_jacobian, gyro_bias_transition
 from vislam_lib.data import load, sim
 from vislam_lib.experiments import diagnose as dg
-from vislam_lib.experiments.diagnose.motion import _vector_from_model
+from vislam_lib.experiments.diagnose.motion import (
+    _labels,
+    _model_from_vector,
+    _u_dot,
+    _vector_from_model,
+    corrected_twists_jacobian,
+)
 
 ALL = ("gyro_bias", "omega_rotation", "velocity_scale", "time_offset", "extrinsic_rotation")
 FAULTS = sim.Faults(gyro_bias=(-0.01, -0.01, 0.002), omega_rotation=(0.05, -0.04, 0.0),
@@ -53,6 +60,26 @@ def test_corrected_twists_invert_the_simulated_faults():
     # the report's model is off by about the injected faults
     err = dg.corrected_twists(ds) - truth
     assert np.abs(np.median(err[:, 3:5], axis=0) - [-0.01, -0.01]).max() < 3e-3
+
+
+@pytest.mark.parametrize("time_offset", [0.0, 0.03])
+@pytest.mark.parametrize("free", [ALL, ("extrinsic_rotation", "time_offset", "gyro_bias")])
+def test_corrected_twists_jacobian_by_finite_differences(time_offset, free):
+    """The analytic du/dθ equals central differences of corrected_twists, column by column in
+    the order of the labels, every parameter nonzero (also the components not fitted), at
+    shifts clamped at either end or not."""
+    ds = sim.simulate(n_steps=60, seed=3, **NOISE)
+    u_dot = _u_dot(ds)
+    for shift in (-2, 0, 1):
+        model = dg.MotionModel(gyro_bias=(0.01, -0.02, 0.005), omega_rotation=(0.05, -0.04, 0.03),
+                               velocity_scale=1.04, time_offset=time_offset,
+                               extrinsic_rotation=(0.02, 0.03, -0.01), sample_shift=shift)
+        theta = _vector_from_model(model, free)
+        J = corrected_twists_jacobian(ds, model, free, u_dot if shift else None)
+        assert J.shape == (ds.n_steps - 1, 6, len(_labels(free)))
+        fd = fd_jacobian(lambda th, m=model: dg.corrected_twists(
+            ds, _model_from_vector(th, free, m), u_dot), theta)
+        np.testing.assert_allclose(J.reshape(-1, len(theta)), fd, rtol=0, atol=1e-7)
 
 
 def test_relative_poses_dead_reckon_and_still_steps():

@@ -11,7 +11,6 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from ...core.lie import exp_se3, left_jacobian_se3
-from ...core.numdiff import fd_jacobian
 from ...data import Dataset
 from .motion import (
     _X_SCALE,
@@ -22,6 +21,7 @@ from .motion import (
     _u_dot,
     _vector_from_model,
     corrected_twists,
+    corrected_twists_jacobian,
     relative_poses,
 )
 from .odometry import VisualOdometry
@@ -87,20 +87,6 @@ def _irls(fun, jac, theta0, x_scale, huber: float, group: int = 1, iterations: i
     return theta, r, J, np.repeat(w_g, group), cost
 
 
-def _scaled_jacobian(fun, theta, x_scale) -> np.ndarray:
-    """Central differences of fun at θ, the step of component i 1e-5 · x_scale[i]:
-    :func:`vislam_lib.core.numdiff.fd_jacobian` of fun along each component in turn."""
-    return np.stack([fd_jacobian(lambda s, i=i: fun(_moved(theta, i, s[0])), np.zeros(1),
-                                 1e-5 * x_scale[i])[:, 0] for i in range(len(theta))], axis=-1)
-
-
-def _moved(theta, i, s) -> np.ndarray:
-    """θ with component i moved by s."""
-    out = theta.copy()
-    out[i] += s
-    return out
-
-
 def _x_scale(labels) -> np.ndarray:
     return np.array([_X_SCALE[lab.split("[")[0]] for lab in labels])
 
@@ -155,8 +141,8 @@ def _usable_steps(vo: VisualOdometry, trim_ends: int) -> np.ndarray:
 
 
 class _TwistFit:
-    """The residuals of :func:`fit_motion_model`, ``ξ_vis - u(θ)`` (T-1, 6), and their robust
-    fit over chosen steps."""
+    """The residuals of :func:`fit_motion_model`, ``ξ_vis - u(θ)`` (T-1, 6), their Jacobian
+    ``-du/dθ`` (T-1, 6, p), and their robust fit over chosen steps."""
 
     def __init__(self, ds: Dataset, xi, free, base: MotionModel, x_scale, huber):
         self.ds, self.xi, self.free, self.base = ds, xi, free, base
@@ -167,16 +153,22 @@ class _TwistFit:
         model = _model_from_vector(theta, self.free, self.base)
         return self.xi - corrected_twists(self.ds, model, self.u_dot)
 
+    def jacobian(self, theta) -> np.ndarray:
+        model = _model_from_vector(theta, self.free, self.base)
+        return -corrected_twists_jacobian(self.ds, model, self.free, self.u_dot)
+
     def solve(self, rows, scale, theta_start, iterations=30):
         """:func:`_irls` over the steps ``rows``, residuals divided by ``scale`` (6,)."""
         def fun(theta):
             return (self.residuals(theta)[rows] / scale).ravel()
 
+        def jac(theta):
+            return (self.jacobian(theta)[rows] / scale[:, None]).reshape(-1, len(theta))
+
         if not len(theta_start):
             r = fun(theta_start)
             return theta_start, r, np.zeros((r.size, 0)), np.ones(r.size), 0.5 * float(r @ r)
-        return _irls(fun, lambda th: _scaled_jacobian(fun, th, self.x_scale), theta_start,
-                     self.x_scale, self.huber, iterations=iterations)
+        return _irls(fun, jac, theta_start, self.x_scale, self.huber, iterations=iterations)
 
 
 def _bootstrap_sigma(fit: _TwistFit, idx, scale, theta, bootstrap, block, rng) -> np.ndarray:
@@ -200,7 +192,7 @@ def fit_reprojection(ds: Dataset, pairs: FramePairs, free=("gyro_bias",),
     ``L Lᵀ = σ²(I + B Bᵀ)`` the covariance of the residual (noise of z_{k+1} and of the
     triangulation of p_k, fixed at ``base``), ρ the Huber loss at ``huber`` per point.
     ``exclude`` (T-1,) bool drops steps (e.g. ``vo.repeated``). The Jacobian is chained:
-    ``dz/dδ`` (analytic) times ``dδ/dθ = τ J_r(τu) du/dθ`` (``du/dθ`` by finite differences)."""
+    ``dz/dδ`` times ``dδ/dθ = τ J_r(τu) du/dθ`` (:func:`corrected_twists_jacobian`)."""
     free = _check_free(free)
     base = base or MotionModel()
     labels = _labels(free)
@@ -216,18 +208,16 @@ def fit_reprojection(ds: Dataset, pairs: FramePairs, free=("gyro_bias",),
 
     u_dot = _u_dot(ds) if "time_offset" in free or base.time_offset else None
 
-    def twists(theta):
-        return corrected_twists(ds, _model_from_vector(theta, free, base), u_dot)
-
     def fun(theta):
-        z = _predict(sub, ds, exp_se3(tau[:, None] * twists(theta)))
+        u = corrected_twists(ds, _model_from_vector(theta, free, base), u_dot)
+        z = _predict(sub, ds, exp_se3(tau[:, None] * u))
         return np.einsum("nij,nj->ni", Li, z1 - z).ravel()
 
     def jac(theta):
-        u = twists(theta)
+        model = _model_from_vector(theta, free, base)
+        u = corrected_twists(ds, model, u_dot)
         _, H, _ = _predict(sub, ds, exp_se3(tau[:, None] * u), with_jacobians=True)
-        dU = _scaled_jacobian(lambda th: twists(th).ravel(), theta, x_scale).reshape(
-            u.shape + (-1,))
+        dU = corrected_twists_jacobian(ds, model, free, u_dot)
         dDelta = tau[:, None, None] * (left_jacobian_se3(-tau[:, None] * u) @ dU)  # J_r
         return (-(Li @ H) @ dDelta[sub.step]).reshape(-1, len(theta))
 

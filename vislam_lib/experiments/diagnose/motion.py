@@ -2,7 +2,8 @@
 package docstring, :mod:`vislam_lib.experiments.diagnose`).
 
 :class:`MotionModel` holds the corrections of the measured twists, :func:`corrected_twists`
-applies them, :func:`relative_poses` and :func:`dead_reckon` turn them into poses, and
+applies them (:func:`corrected_twists_jacobian`: their Jacobian with respect to the free
+parameters), :func:`relative_poses` and :func:`dead_reckon` turn them into poses, and
 :func:`compose_steps` chains one-step poses over spans of several steps. The helpers below
 map the free parameters of a fit to and from a vector.
 """
@@ -14,11 +15,11 @@ from dataclasses import dataclass, fields, replace
 import numpy as np
 
 from ...core.errors import InputError
-from ...core.lie import exp_se3, exp_so3
+from ...core.lie import exp_se3, exp_so3, hat, right_jacobian_so3
 from ...data import Dataset
 
-__all__ = ["MotionModel", "PARAMETERS", "corrected_twists", "relative_poses", "compose_steps",
-           "dead_reckon"]
+__all__ = ["MotionModel", "PARAMETERS", "corrected_twists", "corrected_twists_jacobian",
+           "relative_poses", "compose_steps", "dead_reckon"]
 
 
 @dataclass(frozen=True)
@@ -60,7 +61,7 @@ PARAMETERS = {
     "extrinsic_rotation": (1, 2),
 }
 
-#: typical sizes of the parameters (finite-difference steps and convergence)
+#: typical sizes of the parameters (the fits' convergence test)
 _X_SCALE = {"gyro_bias": 1e-2, "omega_rotation": 1e-1, "velocity_scale": 1e-2,
             "time_offset": 1e-2, "extrinsic_rotation": 1e-2}
 
@@ -120,15 +121,20 @@ def _u_dot(ds: Dataset) -> np.ndarray:
     return savgol_filter(ds.twists, 15, 2, deriv=1, delta=float(np.median(ds.tau)), axis=0)
 
 
+def _rows(ds: Dataset, shift: int) -> np.ndarray:
+    """(T-1,) the sample of each step: ``k + shift``, clamped to the drive."""
+    return np.clip(np.arange(ds.n_steps - 1) + int(shift), 0, ds.n_steps - 1)
+
+
 def _twist_at(ds: Dataset, dt: float, shift: int = 0, u_dot=None) -> np.ndarray:
     """(T-1, 6) measured twists for the steps: sample ``k + shift`` moved by a time offset,
     ``u + δt u̇`` (first order; u̇ from :func:`_u_dot` unless given)."""
-    rows = np.clip(np.arange(ds.n_steps - 1) + int(shift), 0, ds.n_steps - 1)
-    u = ds.twists
+    rows = _rows(ds, shift)
+    u = ds.twists[rows]
     if dt == 0.0:
-        return u[rows]
+        return u
     u_dot = _u_dot(ds) if u_dot is None else u_dot
-    return (u + dt * u_dot)[rows]
+    return u + dt * u_dot[rows]
 
 
 def corrected_twists(ds: Dataset, model: MotionModel | None = None, u_dot=None) -> np.ndarray:
@@ -141,6 +147,55 @@ def corrected_twists(ds: Dataset, model: MotionModel | None = None, u_dot=None) 
     v = u[:, :3] @ Re / float(model.velocity_scale)  # R_eᵀ v / s, row-wise
     w = (u[:, 3:] - np.asarray(model.gyro_bias, float)) @ Re @ R  # Rᵀ R_eᵀ (ω - b)
     return np.concatenate([v, w], axis=1)
+
+
+def corrected_twists_jacobian(ds: Dataset, model: MotionModel | None = None,
+                              free=tuple(PARAMETERS), u_dot=None) -> np.ndarray:
+    """(T-1, 6, p) Jacobian of :func:`corrected_twists` ``[v; ω]`` with respect to the free
+    components, in the order of ``_labels(free)`` (``u_dot`` as there).
+
+    With ``R = exp(φ_R^)``, ``R_e = exp(φ_e^)``: a rotation vector moves as ``exp(φ + dφ) =
+    exp(φ) exp((J_r(φ) dφ)^)``, so ``d(exp(φ)ᵀ x) = (exp(φ)ᵀ x)^ J_r(φ) dφ``; and
+    ``Rᵀ x^ = (Rᵀ x)^ Rᵀ``::
+
+        dω/db = -Rᵀ R_eᵀ,   dω/dφ_R = ω^ J_r(φ_R),   dv/ds = -v / s,
+        dv/dδt = R_eᵀ u̇_v / s,   dω/dδt = Rᵀ R_eᵀ u̇_ω,
+        dv/dφ_e = v^ J_r(φ_e),   dω/dφ_e = ω^ Rᵀ J_r(φ_e),
+
+    every other block zero (u̇ at the rows of :func:`_twist_at`)."""
+    model = model or MotionModel()
+    free = _check_free(free)
+    u = corrected_twists(ds, model, u_dot)
+    v, w = u[:, :3], u[:, 3:]
+    phi_e = np.asarray(model.extrinsic_rotation, float)
+    phi_R = np.asarray(model.omega_rotation, float)
+    Re, R, s = exp_so3(phi_e), exp_so3(phi_R), float(model.velocity_scale)
+    J = np.zeros((len(u), 6, len(_labels(free))))
+    col = 0
+    for name in free:
+        comps = [0] if PARAMETERS[name] is None else list(PARAMETERS[name])
+        c, col = slice(col, col + len(comps)), col + len(comps)
+        if name == "gyro_bias":
+            J[:, 3:, c] = -(Re @ R).T[:, comps]
+        elif name == "omega_rotation":
+            J[:, 3:, c] = _hat_times(w, right_jacobian_so3(phi_R)[:, comps])
+        elif name == "velocity_scale":
+            J[:, :3, c] = -v[:, :, None] / s
+        elif name == "time_offset":
+            ud = (_u_dot(ds) if u_dot is None else u_dot)[_rows(ds, model.sample_shift)]
+            J[:, :3, c] = (ud[:, :3] @ Re / s)[:, :, None]
+            J[:, 3:, c] = (ud[:, 3:] @ Re @ R)[:, :, None]
+        elif name == "extrinsic_rotation":
+            Jr = right_jacobian_so3(phi_e)[:, comps]
+            J[:, :3, c] = _hat_times(v, Jr)
+            J[:, 3:, c] = _hat_times(w, R.T @ Jr)
+    return J
+
+
+def _hat_times(x, A) -> np.ndarray:
+    """(n, 3, m) ``x^ A`` for rows x (n, 3) and A (3, m): linear in x, ``Σ_k x_k (e_k^ A)``,
+    one matrix product."""
+    return (x @ (hat(np.eye(3)) @ A).reshape(3, -1)).reshape(len(x), 3, -1)
 
 
 def relative_poses(ds: Dataset, model: MotionModel | None = None, still=None) -> np.ndarray:

@@ -117,7 +117,7 @@ class _TwoViewProblem:
     X: np.ndarray  # imu_T_cam
     oTi: np.ndarray  # cam_T_imu
     Ks: np.ndarray  # (4, 4) stereo matrix
-    J0p: np.ndarray  # (n, 4, 3) dz_k/d(a, b, ρ), constant
+    K0: np.ndarray  # (4, 3) dz_k/d(a, b, ρ), the same for every point
     has: np.ndarray  # (T-1,) bool, pairs with a correspondence
     n_pairs: int
     sigma_px: float
@@ -127,9 +127,8 @@ class _TwoViewProblem:
     def of(cls, ds: Dataset, pairs: FramePairs, sigma_px, huber) -> _TwoViewProblem:
         Ks = stereo_matrix(ds.K, ds.b)
         return cls(pairs=pairs, X=ds.imu_T_cam, oTi=inv_se3(ds.imu_T_cam), Ks=Ks,
-                   J0p=np.broadcast_to(Ks[:, _POINT_COLUMNS], (len(pairs.z0), 4, 3)),
-                   has=pairs.counts > 0, n_pairs=ds.n_steps - 1, sigma_px=sigma_px,
-                   huber=huber)
+                   K0=Ks[:, _POINT_COLUMNS], has=pairs.counts > 0, n_pairs=ds.n_steps - 1,
+                   sigma_px=sigma_px, huber=huber)
 
     def reduce(self, x) -> np.ndarray:
         """Sum rows of x (n, ...) over each pair's correspondences."""
@@ -194,7 +193,7 @@ def _residuals(prob: _TwoViewProblem, D, p, c, cut=None) -> _Residuals:
     X, oTi, Ks = prob.X, prob.oTi, prob.Ks
     q0 = np.stack([p[:, 0], p[:, 1], np.ones(len(p)), p[:, 2]], axis=1)
     r0 = prob.pairs.z0 - q0 @ Ks.T
-    C = oTi @ inv_se3(D)[prob.pairs.step] @ X  # optical k -> optical k+1, (n, 4, 4)
+    C = (oTi @ inv_se3(D) @ X)[prob.pairs.step]  # optical k -> optical k+1, (n, 4, 4)
     q1 = np.einsum("nij,nj->ni", C, q0)
     A1 = Ks @ dpi_dq(q1)
     r1 = prob.pairs.z1 - (q1 / q1[:, 2:3]) @ Ks.T
@@ -213,22 +212,20 @@ def _residuals(prob: _TwoViewProblem, D, p, c, cut=None) -> _Residuals:
 def _normal_equations(prob: _TwoViewProblem, res: _Residuals) -> _NormalEquations:
     """The weighted normal equations with the 3x3 point blocks eliminated (Schur complement),
     summed over each pair, and the blocks of the offset c."""
-    J0p, J1p, J1d, r0, r1, w = prob.J0p, res.J1p, res.J1d, res.r0, res.r1, res.w
-
-    def wT(J):
-        return np.swapaxes(J, 1, 2) * w[:, None, None]
-
-    Hpp = wT(J0p) @ J0p + wT(J1p) @ J1p
-    Hpd = wT(J1p) @ J1d
-    Hdd = wT(J1d) @ J1d
-    gp = np.einsum("nij,nj->ni", wT(J0p), r0) + np.einsum("nij,nj->ni", wT(J1p), r1)
-    gd = np.einsum("nij,nj->ni", wT(J1d), r1)
+    K0, J1p, J1d, r0, r1, w = prob.K0, res.J1p, res.J1d, res.r0, res.r1, res.w
+    W1p = np.swapaxes(J1p, 1, 2) * w[:, None, None]  # J1pᵀ W, (n, 3, 4)
+    W1d = np.swapaxes(J1d, 1, 2) * w[:, None, None]  # J1dᵀ W, (n, 6, 4)
+    Hpp = w[:, None, None] * (K0.T @ K0) + W1p @ J1p  # dr0/dp = -K0 at every point
+    Hpd = W1p @ J1d
+    Hdd = W1d @ J1d
+    gp = w[:, None] * (r0 @ K0) + np.einsum("nij,nj->ni", W1p, r1)
+    gd = np.einsum("nij,nj->ni", W1d, r1)
     Hpp_inv = inv_sym3(Hpp)
     HdpHi = np.swapaxes(Hpd, 1, 2) @ Hpp_inv  # (n, 6, 3)
     S = prob.reduce(Hdd - HdpHi @ Hpd)
     b = prob.reduce(gd - np.einsum("nij,nj->ni", HdpHi, gp))
     # the global offset c: dh/dc = e_3 (the uR row) in both frames
-    Hpc = w[:, None] * (J0p[:, 2, :] + J1p[:, 2, :])
+    Hpc = w[:, None] * (K0[2] + J1p[:, 2, :])
     Hdc = w[:, None] * J1d[:, 2, :]
     PiHpc = np.einsum("nij,nj->ni", Hpp_inv, Hpc)
     Sdc = prob.reduce(Hdc - np.einsum("nji,nj->ni", Hpd, PiHpc))

@@ -52,6 +52,7 @@ from dataclasses import asdict, dataclass, field, fields, replace
 
 import numpy as np
 from scipy.stats import chi2
+from threadpoolctl import threadpool_limits
 
 from ...core.errors import InputError
 from ...core.lie import log_se3
@@ -245,7 +246,15 @@ def _pm(v, s) -> str:
 def diagnose(ds: Dataset, *, bootstrap: int = 20, rng=0) -> Diagnosis:
     """Measure on ``ds`` what the report's model misses (the module docstring says what and
     how). ``bootstrap`` resamples of blocks of 25 steps give the σ of the twist fit;
-    ``rng`` seeds them. Takes about 2 s on a 1000-step file."""
+    ``rng`` seeds them. Runs with one BLAS thread: its products are tall and thin (one row
+    per correspondence or step), where a second thread costs more in synchronisation than it
+    gives. Takes about 2 s on a 1000-step file (the real 03, 2 cores)."""
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _diagnose(ds, bootstrap, rng)
+
+
+def _diagnose(ds: Dataset, bootstrap: int, rng) -> Diagnosis:
+    """:func:`diagnose`, at whatever BLAS threads are set."""
     pairs = frame_pairs(ds)
     vo = _odometry(ds, pairs, 1.0)
     s_px, s_px_sigma = pixel_noise(vo)
@@ -409,7 +418,8 @@ def pixel_noise(vo: VisualOdometry, p: float = 0.5) -> tuple[float, float]:
     use = np.isfinite(d2) & (nu > 0) & (d2 <= GROSS**2)
     if not use.any():
         return float("nan"), float("nan")
-    s2 = vo.sigma_px**2 * d2[use] / chi2.ppf(p, nu[use])
+    nu_k, k = np.unique(nu[use], return_inverse=True)  # few distinct ν: one per pair size
+    s2 = vo.sigma_px**2 * d2[use] / chi2.ppf(p, nu_k)[k]
     s = float(np.sqrt(np.quantile(s2, p)))
     x = chi2.ppf(p, 5.0)
     density = chi2.pdf(x, 5.0) * x / s**2  # of u = s² X / x at u = s²
