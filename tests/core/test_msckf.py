@@ -3,6 +3,7 @@ null-space update against the textbook update with the point in the state under 
 prior, its triangulation against the truth, its consistency over Monte Carlo runs and its
 accuracy against the joint EKF on the simulator's ground truth."""
 
+from dataclasses import replace
 from functools import partial
 
 import numpy as np
@@ -14,10 +15,11 @@ from vislam_lib.core.errors import InputError
 from vislam_lib.core.lie import exp_se3, hat
 from vislam_lib.core.metrics import ate, nees_band, nis_gate
 from vislam_lib.core.numdiff import fd_jacobian
-from vislam_lib.core.slam import SlamConfig, run_msckf, run_slam
+from vislam_lib.core.slam import SlamConfig, msckf, run_msckf, run_slam
 from vislam_lib.core.slam.landmark_health import GATED, UNUSED, UPDATE, outlier_figures
 from vislam_lib.core.slam.msckf import (
     SIGHTING_ALPHA,
+    _halves,
     _information,
     _schur_information,
     _stacked_rows,
@@ -199,15 +201,17 @@ def test_window_must_be_two_or_more(drive):
 
 def test_student_t_weights_keep_heavy_tailed_tracks():
     """Student-t pixels (ν = 3): the χ² gate of a whole track rejects most tracks (one wild
-    sighting is enough); weighing each sighting by its own residual keeps them, more accurate
-    (measured: 26 % -> 99 % accepted, ATE 0.156 -> 0.126 m, NIS per dof 0.97)."""
+    sighting is enough; testing the failed ones again in halves saves some); weighing each
+    sighting by its own residual keeps them, more accurate (measured: 71 % -> 99.7 %
+    accepted, ATE 0.147 -> 0.124 m, NIS per dof 0.98; without the halves 31 % -> 99.1 %,
+    0.274 -> 0.126 m)."""
     ds = simulate(n_steps=300, seed=6, pixel_dof=3.0)
     plain = run_msckf(ds, SlamConfig(sigma_px=1.0))
     robust = run_msckf(ds, SlamConfig(sigma_px=1.0, robust="student-t"))
 
     def share(r):
         return r.stats["accepted"] / (r.stats["accepted"] + r.stats["rejected_gate"])
-    assert share(plain) < 0.5 and share(robust) > 0.95
+    assert share(plain) < 0.8 and share(robust) > 0.95
     assert ate(robust.poses, ds.gt_poses).rmse < 0.9 * ate(plain.poses, ds.gt_poses).rmse
     assert 0.85 < robust.stats["nis_per_dof"] < 1.1
 
@@ -246,8 +250,9 @@ def test_a_wrong_sighting_is_dropped_and_its_track_kept():
 def test_wrong_associations_are_rejected_and_every_observation_gets_a_status():
     """2 % wrong associations (``simulate(outlier_rate=0.02)``), the χ² gate at 99.9 %: the
     sightings' gross-error test and the tracks' gate reject the wrong associations and keep
-    the correct observations (measured on seeds 1 and 2: 99.8 % rejected, 97.2 % and 96.5 %
-    kept, the rest mostly tracks of a single sighting, which no MSCKF can use)."""
+    the correct observations (measured on seeds 1 and 2: 99.8 % rejected, 97.4 % and 97.1 %
+    kept, the rest mostly tracks of a single sighting, which no MSCKF can use; without
+    testing failed tracks again in halves 97.1 % and 96.6 %)."""
     ds = simulate(n_steps=300, seed=1, outlier_rate=0.02)
     r = run_msckf(ds, SlamConfig(sigma_px=1.0, gate=nis_gate(4, 0.999)))
     s, c = r.obs_status, r.stats
@@ -255,7 +260,34 @@ def test_wrong_associations_are_rejected_and_every_observation_gets_a_status():
     assert (s == UPDATE).sum() == c["accepted"] and (s == GATED).sum() == c["rejected_gate"]
     assert (s == UNUSED).sum() == c["rejected_geometry"]
     f = outlier_figures(s, ds.gt_outlier)
-    assert f["outliers_rejected"] >= 0.99 and f["inliers_kept"] >= 0.96, f
+    assert f["outliers_rejected"] >= 0.99 and f["inliers_kept"] >= 0.97, f
+
+
+def test_a_track_that_slips_is_used_in_halves(monkeypatch):
+    """A tracker that slips onto another point halfway along a track (its last 10 sightings
+    4 px off in every image): the whole track fails its gate, but each half is a consistent
+    track of its own, and both are used. Without the retry in halves the whole track is
+    gated."""
+    ds = simulate(n_steps=150, seed=4)
+    rows = np.flatnonzero(ds.obs_landmark == 5)  # 20 sightings, steps in a row
+    assert len(rows) == 20 and np.all(np.diff(ds.obs_step[rows]) == 1)
+    z = ds.obs_z.copy()
+    z[rows[10:]] += np.array([4.0, -4.0, 4.0, -4.0])
+    slipped = replace(ds, obs_z=z)
+    r = run_msckf(slipped, SlamConfig(sigma_px=1.0))
+    assert np.all(r.obs_status[rows] == UPDATE)
+    monkeypatch.setattr(msckf, "SPLIT_ROUNDS", 0)
+    r0 = run_msckf(slipped, SlamConfig(sigma_px=1.0))
+    assert np.all(r0.obs_status[rows] == GATED)
+
+
+def test_halves_split_the_sightings_that_exist():
+    mk = np.array([True, False, True, True, True, False])
+    sel, masks = _halves([(3, mk), (5, np.array([True, True, True, False, False, False]))])
+    assert sel.tolist() == [3, 3]  # a track of 3 sightings is not split
+    assert masks.tolist() == [[True, False, True, False, False, False],
+                              [False, False, False, True, True, False]]
+    assert _halves([])[0].shape == (0,)
 
 
 def test_gated_nis_mean_matches_sampling():

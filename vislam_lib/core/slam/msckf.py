@@ -19,8 +19,11 @@ marginalized (Yang et al. 2017): the tests check that.
 
 Before a track is used, a sighting whose own NIS at the triangulated point is a gross error
 (beyond the pixel model's ``1 - SIGHTING_ALPHA`` quantile; a wrong association) is dropped
-and the point triangulated again without it; the χ² gate then tests the whole track. When
-the drive ends, every open track is used. Every observation row gets a status
+and the point triangulated again without it; the χ² gate then tests the whole track. A
+track that fails is tested again in halves, each with a point of its own (then the halves
+that fail, ``SPLIT_ROUNDS`` times): a feature tracker that slips onto another point midway
+leaves two consistent tracks, and on the real 03 the gate's rejections had grown with a
+track's length. When the drive ends, every open track is used. Every observation row gets a status
 (``landmark_health.STATUS``: used, gated, or unused: a track of one sighting, or a point that
 does not triangulate). A step's update takes whichever form costs fewer flops: the
 information form (one N x N solve) or the Kalman form over its m rows (m < N).
@@ -45,7 +48,7 @@ from ..sym3 import inv_sym3, solve_sym3
 from .config import SlamConfig, SlamResult, step_noises
 from .landmark_health import GATED, UPDATE
 from .robust import config_nis_distribution, weight_function
-from .update import compress_stereo
+from .update import compress_stereo, stereo_noise, stereo_rows
 
 __all__ = ["track_jacobians", "triangulate_tracks", "project_out_feature", "run_msckf",
            "sighting_d2", "gated_nis_per_dof", "DEFAULT_WINDOW", "SIGHTING_ALPHA"]
@@ -56,6 +59,10 @@ DEFAULT_WINDOW = 25  # clones; a track longer than this is used in pieces
 #: its track before the track is used
 SIGHTING_ALPHA = 1e-3
 GROSS_ROUNDS = 3  # at most this many gross errors are taken out of one track
+#: a track that fails its gate is tested again in halves, then their failed halves, ...
+#: this many times (a feature tracker that slips onto another point mid-track leaves two
+#: consistent pieces)
+SPLIT_ROUNDS = 2
 #: a start for the multi-view fit from any positive disparity: a far point is fitted too
 _START_LIMITS = TriangulationLimits(min_disparity=1e-3, min_depth=0.0, max_depth=np.inf)
 
@@ -65,13 +72,9 @@ def track_jacobians(K_s, cam_T_imu, poses, f):
     world_T_imu, with Jacobians: ``(z (..., n, 4), H_pose (..., n, 4, 6), H_f (..., n, 4, 3),
     q (..., n, 4))``. H_pose is w.r.t. the invariant error ``T = exp(ξ^) T̂`` of each pose,
     ``[-H_f, H_f f^]``."""
-    poses, f = np.asarray(poses, dtype=float), np.asarray(f, dtype=float)
-    R, p = poses[..., :3, :3], poses[..., :3, 3]
-    s = np.einsum("...ji,...j->...i", R, f[..., None, :] - p)  # Rᵀ (f - p), IMU frame
-    q = np.concatenate([s, np.ones(s.shape[:-1] + (1,))], axis=-1) @ np.asarray(cam_T_imu).T
-    z = pi(q) @ np.asarray(K_s).T
-    A = (np.asarray(K_s) @ dpi_dq(q)) @ np.asarray(cam_T_imu)[:, :3]  # ∂z/∂s, (..., n, 4, 3)
-    H_f = A @ np.swapaxes(R, -1, -2)
+    f = np.asarray(f, dtype=float)
+    C = np.asarray(cam_T_imu) @ inv_se3(np.asarray(poses, dtype=float))  # optical_T_world
+    z, H_f, q = _point_pixels(K_s, C, f)
     H_pose = np.concatenate([-H_f, H_f @ hat(f)[..., None, :, :]], axis=-1)
     return z, H_pose, H_f, q
 
@@ -122,10 +125,10 @@ def _triangulate(K_s, cam_T_imu, K, b, poses, z, mask=None, iterations: int = 4,
 
 
 def _point_pixels(K_s, C, f):
-    """Stereo pixels of points f (g, 3) seen through the optical_T_world transforms
-    C (g, n, 4, 4), with their Jacobian in f: ``(z (g, n, 4), H_f (g, n, 4, 3),
-    q (g, n, 4))``; the point-only part of :func:`track_jacobians`."""
-    q = np.einsum("gnij,gj->gni", C[..., :, :3], f) + C[..., :, 3]
+    """Stereo pixels of points f (..., 3) seen through the optical_T_world transforms
+    C (..., n, 4, 4), with their Jacobian in f: ``(z (..., n, 4), H_f (..., n, 4, 3),
+    q (..., n, 4))``; the point-only part of :func:`track_jacobians`."""
+    q = np.einsum("...nij,...j->...ni", C[..., :, :3], f) + C[..., :, 3]
     z = pi(q) @ np.asarray(K_s).T
     H_f = (np.asarray(K_s) @ dpi_dq(q)[..., :3]) @ C[..., :3, :3]
     return z, H_f, q
@@ -435,11 +438,11 @@ def _triangulate_robustly(ds, win: _Window, steps, z, mask, config, weigh, gross
     kw = dict(min_depth=config.limits.min_depth, weigh=weigh, sigma_px=config.sigma_px)
     f, ok, zp = _triangulate(ds.K_s, ds.cam_T_imu, ds.K, ds.b, poses, z, mask, C=C, **kw)
     V = config.sigma_px**2 * np.eye(4)
+    Vd = stereo_noise(V)
     todo = np.flatnonzero(ok)
     for _ in range(GROSS_ROUNDS):  # the sighting farthest from its point, if a gross error
-        e = z[todo] - zp[todo]  # its NIS is at most its residual against V alone
-        plain = np.where(mask[todo], e[..., 0] ** 2 + e[..., 2] ** 2
-                         + 0.5 * (e[..., 1] + e[..., 3]) ** 2, -np.inf) / config.sigma_px**2
+        e = stereo_rows((z[todo] - zp[todo]).reshape(-1, 4)) ** 2 / Vd  # its NIS is at most
+        plain = np.where(mask[todo], e.sum(axis=1).reshape(mask[todo].shape), -np.inf)  # this
         worst = np.argmax(plain, axis=1)
         cand = plain[np.arange(len(todo)), worst] > gross
         todo, worst = todo[cand], worst[cand]
@@ -462,6 +465,94 @@ def _triangulate_robustly(ds, win: _Window, steps, z, mask, config, weigh, gross
     return f, ok, mask
 
 
+class _TrackGroup:
+    """The tracks a step uses, padded to the longest: ids (g,), steps (g, n) (a padded
+    sighting names its track's last clone), z (g, n, 4), mask (g, n) the sightings that
+    exist, rows (g, n) their observation rows (-1 padded), lengths (g,)."""
+
+    def __init__(self, group):
+        self.lengths = np.array([len(obs) for _, obs in group])
+        n = int(self.lengths.max())
+        self.ids = np.array([i for i, _ in group])
+        self.mask = np.arange(n) < self.lengths[:, None]
+        self.steps = np.array([[o[0] for o in obs] + [obs[-1][0]] * (n - len(obs))
+                               for _, obs in group])
+        self.rows = np.array([[o[2] for o in obs] + [-1] * (n - len(obs)) for _, obs in group])
+        self.z = np.zeros((len(group), n, 4))
+        for k, (_, obs) in enumerate(group):
+            self.z[k, :len(obs)] = [o[1] for o in obs]
+
+    def buckets(self):
+        """The tracks of 2-4, 5-16 and 17-64 sightings, as index arrays."""
+        bucket = np.array([(int(k).bit_length() + 1) // 2 for k in self.lengths - 1])
+        return [np.flatnonzero(bucket == b) for b in np.unique(bucket)]
+
+
+class _Book:
+    """What the tracks gave: the counts, every observation's status, the map, the NIS per
+    dof of the tracks used and its expectation behind the gate, and the step's whitened
+    rows (``parts``, m rows in all)."""
+
+    def __init__(self, ds):
+        self.counts = dict(observations=0, accepted=0, rejected_gate=0, rejected_geometry=0,
+                           initialized=0, marginalized=0, reinitialized=0, tracks_used=0)
+        self.status = np.zeros(len(ds.obs_step), dtype=np.int8)  # landmark_health.STATUS
+        self.landmarks = np.full((ds.n_landmarks, 3), np.nan)
+        self.lm_covs = np.zeros((ds.n_landmarks, 3, 3))
+        self.nis, self.expected = [], []
+        self.parts, self.m = [], 0
+
+    def use(self, win, ds, tg, V, gate_p, t, weigh, sel, mask, f, tri, retry: bool):
+        """Test the tracks ``sel`` of ``tg`` (their sightings ``mask`` (s, n), points f
+        (s, 3), ``tri`` (s,) triangulated); keep the rows of those that pass, book every
+        sighting (a ``retry`` piece's were booked gated with its whole track). Returns the
+        failed ones as ``[(index into tg, mask (n,)), ...]``."""
+        c = self.counts
+        nb = int(np.flatnonzero(mask.any(axis=0)).max()) + 1
+        rows, ok, nis, info = _tracks_information(
+            win, ds, tg.steps[sel, :nb], tg.z[sel, :nb], mask[:, :nb], f, tri.copy(), V,
+            gate_p, t, weigh)
+        ln = mask.sum(axis=1)
+        if retry:
+            c["rejected_gate"] -= int(ln[ok].sum())
+        else:
+            c["rejected_geometry"] += int(ln[~tri].sum())
+            c["rejected_gate"] += int(ln[~ok & tri].sum())
+            self.status[tg.rows[sel][mask & (tri & ~ok)[:, None]]] = GATED
+        c["accepted"] += int(ln[ok].sum())
+        c["tracks_used"] += int(ok.sum())
+        self.status[tg.rows[sel][mask & ok[:, None]]] = UPDATE
+        if ok.any():
+            self.parts.append(rows)
+            self.m += 3 * int(ln[ok].sum())
+            self.nis.extend(nis[ok].tolist())  # per degree of freedom
+            self.expected.extend(gated_nis_per_dof(gate_p, 3 * int(k) - 3) for k in ln[ok])
+            used = tg.ids[sel][ok]
+            c["reinitialized"] += int(np.isfinite(self.landmarks[used, 0]).sum())
+            self.landmarks[used] = f[ok]
+            self.lm_covs[used] = np.linalg.inv(info[ok])
+        bad = tri & ~ok
+        return list(zip(sel[bad], mask[bad], strict=True))
+
+
+def _halves(failed):
+    """``(sel (h,), mask (h, n))``: the first and the second half of the sightings of each
+    failed track ``(index, mask (n,))`` that has at least 4 (each half at least 2)."""
+    sel, masks = [], []
+    for k, mk in failed:
+        idx = np.flatnonzero(mk)
+        if len(idx) < 4:
+            continue
+        for half in (idx[:len(idx) // 2], idx[len(idx) // 2:]):
+            m_h = np.zeros_like(mk)
+            m_h[half] = True
+            sel.append(k)
+            masks.append(m_h)
+    if not sel:
+        return np.zeros(0, dtype=int), np.zeros((0, 0), dtype=bool)
+    return np.array(sel), np.array(masks)
+
+
 def _run(ds, config, window, progress, T0) -> SlamResult:
     twists, tau = check_motion(ds.twists, ds.tau)
     Ws = step_noises(ds, config, tau)
@@ -469,18 +560,15 @@ def _run(ds, config, window, progress, T0) -> SlamResult:
     gate_p = None if config.gate is None else float(stats.chi2.cdf(config.gate, 4))
     weigh = weight_function(config, d=3)  # a compressed stereo sighting has 3 rows
     gross = float(config_nis_distribution(config, d=3).ppf(1.0 - SIGHTING_ALPHA))
-    status = np.zeros(len(ds.obs_step), dtype=np.int8)  # landmark_health.STATUS codes
     if T0 is None:
         T0 = ds.gt_poses[0] if ds.gt_poses is not None else np.eye(4)
     win = _Window(T0, config.prior_std)
-    T, M = ds.n_steps, ds.n_landmarks
+    T = ds.n_steps
     poses, covs = np.empty((T, 4, 4)), np.empty((T, 6, 6))
-    landmarks, lm_covs = np.full((M, 3), np.nan), np.zeros((M, 3, 3))
     tracks: dict[int, list] = {}
-    counts = dict(observations=0, accepted=0, rejected_gate=0, rejected_geometry=0,
-                  initialized=0, marginalized=0, reinitialized=0, tracks_used=0)
-    nis_all, expected, sizes = [], [], np.empty(T, dtype=np.intp)
-    update_time = np.zeros(T)
+    book = _Book(ds)
+    counts = book.counts
+    sizes, update_time = np.empty(T, dtype=np.intp), np.zeros(T)
     steps = range(T) if progress is None else progress(range(T))
     start = time.perf_counter()
     prev = np.zeros(0, dtype=int)
@@ -492,69 +580,34 @@ def _run(ds, config, window, progress, T0) -> SlamResult:
         counts["observations"] += len(ids)
         for j, (i, zz) in enumerate(zip(ids.tolist(), z, strict=True)):
             tracks.setdefault(i, []).append((t, zz, ds.step_starts[t] + j))
-        ended = set(prev.tolist()).difference(ids.tolist())
         oldest = win.steps[0] if len(win.steps) > window else None
-        use = sorted(ended)
-        if t == T - 1:  # the drive ends: every open track is used now
-            use = list(tracks)
-        elif oldest is not None:
-            use += [i for i, obs in tracks.items() if obs[0][0] == oldest and i not in ended]
         t0 = time.perf_counter()
-        parts, m = [], 0  # the whitened rows of the step's tracks, and their number
-        group = []
-        for i in use:
-            obs = tracks.pop(i, [])
-            if len(obs) < 2:
-                counts["rejected_geometry"] += len(obs)
-            else:
-                group.append((i, obs))
-        if group:  # all triangulated at once, padded to the longest
-            lengths = np.array([len(obs) for _, obs in group])
-            n = int(lengths.max())
-            ids_g = np.array([i for i, _ in group])
-            mask = np.arange(n) < lengths[:, None]
-            st_g = np.array([[o[0] for o in obs] + [obs[-1][0]] * (n - len(obs))
-                             for _, obs in group])
-            rows_g = np.array([[o[2] for o in obs] + [-1] * (n - len(obs)) for _, obs in group])
-            z_g = np.zeros((len(group), n, 4))
-            for k, (_, obs) in enumerate(group):
-                z_g[k, :len(obs)] = [o[1] for o in obs]
-            f_g, ok_g, mask = _triangulate_robustly(ds, win, st_g, z_g, mask, config, weigh,
-                                                    gross)
-            bad = (np.arange(n) < lengths[:, None]) & ~mask  # gross errors, dropped
+        book.parts, book.m = [], 0  # the whitened rows of the step's tracks, and their number
+        group = _tracks_to_use(tracks, prev, ids, oldest, last=t == T - 1, counts=counts)
+        if group:
+            tg = _TrackGroup(group)
+            f_g, ok_g, mask = _triangulate_robustly(ds, win, tg.steps, tg.z, tg.mask, config,
+                                                    weigh, gross)
+            bad = tg.mask & ~mask  # gross errors, dropped
             counts["rejected_gate"] += int(bad.sum())
-            status[rows_g[bad]] = GATED
-            kept = mask.sum(axis=1)
-            # buckets of 2-4, 5-16, 17-64 sightings
-            bucket = np.array([(int(k).bit_length() + 1) // 2 for k in lengths - 1])
-        for b in np.unique(bucket) if group else []:  # padded to the longest of its bucket
-            sel = np.flatnonzero(bucket == b)
-            nb = int(lengths[sel].max())
-            rows, ok, nis, info = _tracks_information(
-                win, ds, st_g[sel, :nb], z_g[sel, :nb], mask[sel, :nb], f_g[sel],
-                ok_g[sel].copy(), V, gate_p, t, weigh)
-            tri, ln, f, m_sel = ok_g[sel], kept[sel], f_g[sel], mask[sel]
-            counts["rejected_geometry"] += int(ln[~tri].sum())
-            counts["rejected_gate"] += int(ln[~ok & tri].sum())
-            counts["accepted"] += int(ln[ok].sum())
-            counts["tracks_used"] += int(ok.sum())
-            status[rows_g[sel][m_sel & ok[:, None]]] = UPDATE
-            status[rows_g[sel][m_sel & (tri & ~ok)[:, None]]] = GATED
-            if ok.any():
-                parts.append(rows)
-                m += 3 * int(ln[ok].sum())
-                nis_all.extend(nis[ok].tolist())  # per degree of freedom
-                expected.extend(gated_nis_per_dof(gate_p, 3 * int(k) - 3) for k in ln[ok])
-                used = ids_g[sel][ok]
-                counts["reinitialized"] += int(np.isfinite(landmarks[used, 0]).sum())
-                landmarks[used] = f[ok]
-                lm_covs[used] = np.linalg.inv(info[ok])
-        if parts:
+            book.status[tg.rows[bad]] = GATED
+            test = (win, ds, tg, V, gate_p, t, weigh)
+            failed = []
+            for sel in tg.buckets():  # 2-4, 5-16, 17-64 sightings, each padded to its longest
+                failed += book.use(*test, sel, mask[sel], f_g[sel], ok_g[sel], retry=False)
+            for _ in range(SPLIT_ROUNDS):  # a track that fails, tested again in halves
+                sel, m_h = _halves(failed)
+                if not len(sel):
+                    break
+                f_h, ok_h, m_h = _triangulate_robustly(ds, win, tg.steps[sel], tg.z[sel], m_h,
+                                                       config, weigh, gross)
+                failed = book.use(*test, sel, m_h, f_h, ok_h, retry=True)
+        if book.parts:
             N = win.Sigma.shape[0]
-            if _rows_form_is_cheaper(m, N):
-                _update_rows(win, *_stacked_rows(parts, N), t)
+            if _rows_form_is_cheaper(book.m, N):
+                _update_rows(win, *_stacked_rows(book.parts, N), t)
             else:
-                _update(win, *_information([_schur_information(*p) for p in parts], N), t)
+                _update(win, *_information([_schur_information(*p) for p in book.parts], N), t)
             update_time[t] = time.perf_counter() - t0
         if oldest is not None:
             win.drop_oldest()
@@ -566,13 +619,37 @@ def _run(ds, config, window, progress, T0) -> SlamResult:
         poses[t], covs[t] = win.mu, win.pose_covariance()
         sizes[t] = win.Sigma.shape[0]
         prev = ids
+    landmarks = book.landmarks
     counts["initialized"] = int(np.isfinite(landmarks[:, 0]).sum())
     runtime = time.perf_counter() - start
     counts.update(runtime_s=runtime, update_s=float(update_time.sum()), steps=T,
                   max_state=int(sizes.max()),
-                  nis_per_dof=float(np.mean(nis_all)) if nis_all else float("nan"),
-                  nis_per_dof_expected=float(np.mean(expected)) if expected else float("nan"))
-    return SlamResult(poses=poses, pose_covs=covs, landmarks=landmarks, landmark_covs=lm_covs,
-                      initialized=np.isfinite(landmarks[:, 0]),
+                  nis_per_dof=float(np.mean(book.nis)) if book.nis else float("nan"),
+                  nis_per_dof_expected=float(np.mean(book.expected)) if book.expected
+                  else float("nan"))
+    return SlamResult(poses=poses, pose_covs=covs, landmarks=landmarks,
+                      landmark_covs=book.lm_covs, initialized=np.isfinite(landmarks[:, 0]),
                       nis=np.zeros(0), reprojection=np.zeros(0), state_size=sizes,
-                      stats=counts, update_time=update_time, obs_status=status)
+                      stats=counts, update_time=update_time, obs_status=book.status)
+
+
+def _tracks_to_use(tracks: dict, prev, ids, oldest, last: bool, counts) -> list:
+    """Pop from ``tracks`` ({landmark: [(step, z (4,), row), ...]}) the tracks a step uses:
+    those that ended (seen at the step before, ``prev``, not now, ``ids``), those that began
+    on the clone about to leave the window (``oldest``), or all when the drive ends
+    (``last``). Returns ``[(landmark, sightings), ...]`` of those with 2 or more sightings;
+    a single sighting is booked as rejected for its geometry."""
+    ended = set(prev.tolist()).difference(ids.tolist())
+    use = sorted(ended)
+    if last:
+        use = list(tracks)
+    elif oldest is not None:
+        use += [i for i, obs in tracks.items() if obs[0][0] == oldest and i not in ended]
+    group = []
+    for i in use:
+        obs = tracks.pop(i, [])
+        if len(obs) < 2:
+            counts["rejected_geometry"] += len(obs)
+        else:
+            group.append((i, obs))
+    return group

@@ -22,8 +22,8 @@ from ..camera import landmark_from_stereo, observe
 from ..errors import FilterHealthError
 from .state import JointState
 
-__all__ = ["H_times", "compress_stereo", "observation_nis", "joint_update", "update",
-           "add_landmarks", "marginalize"]
+__all__ = ["H_times", "stereo_rows", "stereo_noise", "compress_stereo", "observation_nis",
+           "joint_update", "update", "add_landmarks", "marginalize"]
 
 
 def H_times(Hp, Hm, X) -> np.ndarray:
@@ -37,6 +37,19 @@ def H_times(Hp, Hm, X) -> np.ndarray:
     return out
 
 
+def stereo_rows(X):
+    """``P X`` along axis 1 of stereo rows X (k, 4, ...): the rows ``[uL; uR; (vL + vR)/2]``
+    of :func:`compress_stereo`."""
+    return np.concatenate([X[:, [0, 2]], 0.5 * (X[:, 1:2] + X[:, 3:4])], axis=1)
+
+
+def stereo_noise(V) -> np.ndarray:
+    """(3,) the noise of :func:`stereo_rows` for a diagonal V (4, 4) with ``V_vL = V_vR``:
+    ``[V_uL, V_uR, V_v / 2]``."""
+    V = np.asarray(V)
+    return np.array([V[0, 0], V[2, 2], 0.5 * V[1, 1]])
+
+
 def compress_stereo(Hp, Hm, r, V):
     """Exact 4 -> 3 row reduction of stereo observations when vL and vR have the same noise
     (V (4, 4) diagonal with V_vL = V_vR, or one V (k, 4, 4) per observation whose vL and vR
@@ -46,11 +59,7 @@ def compress_stereo(Hp, Hm, r, V):
     Returns (Hp (k, 3, 6), Hm (k, 3, 3), r (k, 3), noise): the noise diagonal (3,) for one
     V, the blocks (k, 3, 3) for per-observation V; or the inputs and None when V does not
     allow it."""
-    keep = [0, 2]
-
-    def f(X):
-        return np.concatenate([X[:, keep], 0.5 * (X[:, 1:2] + X[:, 3:4])], axis=1)
-
+    f = stereo_rows
     V = np.asarray(V)
     if V.ndim == 3:
         same = np.allclose(V[:, 1, [0, 1, 2]], V[:, 3, [0, 3, 2]], rtol=1e-12, atol=0)
@@ -59,7 +68,7 @@ def compress_stereo(Hp, Hm, r, V):
         return f(Hp), f(Hm), f(r), f(np.swapaxes(f(V), 1, 2))
     if np.count_nonzero(V - np.diag(np.diag(V))) or V[1, 1] != V[3, 3]:
         return Hp, Hm, r, None
-    return f(Hp), f(Hm), f(r), np.array([V[0, 0], V[2, 2], 0.5 * V[1, 1]])
+    return f(Hp), f(Hm), f(r), stereo_noise(V)
 
 
 def _cholesky(S, t, what):
