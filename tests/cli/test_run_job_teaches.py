@@ -192,9 +192,12 @@ def test_the_figure_shows_the_figures_of_merit_a_top_down_and_a_time_panel(slam_
     assert {"ground truth", "dead reckoning", "SLAM"} <= labels
 
 
-def test_far_landmarks_do_not_shrink_the_drive(drive):
+def test_far_landmarks_do_not_shrink_the_drive(drive, caplog):
     """A map with points kilometres away (far tracks are fitted): the top-down view stays the
-    drive's, with a margin, and the legend says how many points lie beyond it."""
+    drive's, with a margin, and the legend says how many points lie beyond that box; the
+    equal aspect widens the view without a warning from matplotlib about fixed limits."""
+    import logging
+
     from matplotlib.backends.backend_agg import FigureCanvasAgg
 
     ds = load(drive, quiet=True)
@@ -202,10 +205,12 @@ def test_far_landmarks_do_not_shrink_the_drive(drive):
     extent = float((p.max(axis=0) - p.min(axis=0)).max())
     lm = np.r_[ds.gt_landmarks[:50], [[5e4, -3e4, 2.0], [np.nan, np.nan, np.nan]]]
     fig = draw_run_figure(ds, ds.gt_poses, landmarks=lm, label="SLAM")
-    FigureCanvasAgg(fig).draw()
+    with caplog.at_level(logging.WARNING, logger="matplotlib"):
+        FigureCanvasAgg(fig).draw()
+    assert not [r for r in caplog.records if "limits" in r.getMessage()]
     top = fig.axes[0]
     assert max(np.ptp(top.get_xlim()), np.ptp(top.get_ylim())) < 3 * extent + 100
-    assert any("beyond the view" in line.get_label() for line in top.lines)
+    assert any("beyond the drive's box" in line.get_label() for line in top.lines)
 
 
 # ---------------------------------------------------------------- without ground truth

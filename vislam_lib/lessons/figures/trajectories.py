@@ -178,12 +178,13 @@ def draw_run_figure(ds, est, dead_reckoning=None, landmarks=None, covs=None,
         lm = lm[np.isfinite(lm[:, 0])]
         out = int(np.sum(np.any((lm[:, :2] < lo) | (lm[:, :2] > hi), axis=1)))
         top.plot(lm[:, 0], lm[:, 1], ".", color="tab:green", ms=2, alpha=0.5,
-                 label=f"map ({len(lm)} landmarks" + (f", {out} beyond the view)" if out
+                 label=f"map ({len(lm)} landmarks" + (f", {out} beyond the drive's box)" if out
                                                       else ")"), scalex=False, scaley=False)
     for name, poses in trajs.items():
         draw_trajectory_2d(top, poses, name, covs=covs if name == label else None)
-    top.set_xlim(lo[0], hi[0])
-    top.set_ylim(lo[1], hi[1])
+    # the drive's box as data limits (not fixed limits, which the equal aspect would override)
+    top.dataLim.set_points(np.array([lo, hi]))
+    top.autoscale_view(tight=True)
     top.set_xlabel("x (m)")
     top.set_ylabel("y (m)")
     top.set_aspect("equal", adjustable="datalim")
