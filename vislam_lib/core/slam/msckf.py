@@ -50,8 +50,9 @@ from .landmark_health import GATED, UPDATE
 from .robust import config_nis_distribution, weight_function
 from .update import compress_stereo, stereo_noise, stereo_rows
 
-__all__ = ["track_jacobians", "triangulate_tracks", "project_out_feature", "run_msckf",
-           "sighting_d2", "gated_nis_per_dof", "DEFAULT_WINDOW", "SIGHTING_ALPHA"]
+__all__ = ["track_jacobians", "point_pixels", "triangulate_tracks", "project_out_feature",
+           "run_msckf", "sighting_d2", "gated_nis_per_dof", "DEFAULT_WINDOW", "SIGHTING_ALPHA",
+           "SPLIT_ROUNDS"]
 
 DEFAULT_WINDOW = 25  # clones; a track longer than this is used in pieces
 #: a sighting whose residual at its track's triangulated point is beyond the pixel model's
@@ -74,7 +75,7 @@ def track_jacobians(K_s, cam_T_imu, poses, f):
     ``[-H_f, H_f f^]``."""
     f = np.asarray(f, dtype=float)
     C = np.asarray(cam_T_imu) @ inv_se3(np.asarray(poses, dtype=float))  # optical_T_world
-    z, H_f, q = _point_pixels(K_s, C, f)
+    z, H_f, q = point_pixels(K_s, C, f)
     H_pose = np.concatenate([-H_f, H_f @ hat(f)[..., None, :, :]], axis=-1)
     return z, H_pose, H_f, q
 
@@ -110,7 +111,7 @@ def _triangulate(K_s, cam_T_imu, K, b, poses, z, mask=None, iterations: int = 4,
         C = np.asarray(cam_T_imu) @ inv_se3(poses)
     w = mask.astype(float)  # absent sightings weigh nothing
     for _ in range(iterations):
-        zp, H_f, _ = _point_pixels(K_s, C, f)
+        zp, H_f, _ = point_pixels(K_s, C, f)
         wi = w if weigh is None else w * weigh(np.sum((z - zp) ** 2, axis=-1) / sigma_px**2)
         J = (H_f * wi[..., None, None]).reshape(g, -1, 3)
         JtJ = np.swapaxes(J, 1, 2) @ H_f.reshape(g, -1, 3) + 1e-12 * np.eye(3)
@@ -124,7 +125,7 @@ def _triangulate(K_s, cam_T_imu, K, b, poses, z, mask=None, iterations: int = 4,
     return f, ok, pi(q) @ np.asarray(K_s).T
 
 
-def _point_pixels(K_s, C, f):
+def point_pixels(K_s, C, f):
     """Stereo pixels of points f (..., 3) seen through the optical_T_world transforms
     C (..., n, 4, 4), with their Jacobian in f: ``(z (..., n, 4), H_f (..., n, 4, 3),
     q (..., n, 4))``; the point-only part of :func:`track_jacobians`."""
