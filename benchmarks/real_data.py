@@ -25,9 +25,10 @@ against the removed ground truth. Goal: within 10 %.
 Usage (from the project root)::
 
     python benchmarks/real_data.py [PATH/03.npz ...] [--json OUT.json] [--seeds N] [--steps N]
-        [--figure docs/real_data_other_year.png]
+        [--repeat N] [--figure docs/real_data_other_year.png]
 
-A path given and absent is exit status 2. Run times depend on the machine's load.
+A path given and absent is exit status 2. Run times depend on the machine's load: each
+file's command is timed ``--repeat`` times (3) and the least counts.
 """
 
 from __future__ import annotations
@@ -80,19 +81,24 @@ def expected_nis(config: SlamConfig | None = None) -> float:
     return float(robust.truncated_mean(law, robust.gate_threshold(config)))
 
 
-def vislam_run(path: Path, out: Path, *extra) -> dict:
-    """``vislam run PATH --out OUT`` in-process: its summary.json, the plane-removed altitude
-    range of its trajectory and the wall time of the whole command."""
-    t0 = time.perf_counter()
-    with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
-        code = cli.main(["run", str(path), "--out", str(out), "--no-progress", *extra])
-    wall = time.perf_counter() - t0
-    if code != 0:
-        raise RuntimeError(f"vislam run {path} failed with status {code}")
+def vislam_run(path: Path, out: Path, *extra, repeat: int = 1) -> dict:
+    """``vislam run PATH --out OUT`` in-process, ``repeat`` times: its summary.json, the
+    plane-removed altitude range of its trajectory and the wall time of the whole command,
+    the least of the runs (``wall_runs_s`` all of them: this machine's speed varies by up to
+    2x from one minute to the next)."""
+    walls = []
+    for _ in range(max(1, repeat)):
+        t0 = time.perf_counter()
+        with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(io.StringIO()):
+            code = cli.main(["run", str(path), "--out", str(out), "--no-progress", *extra])
+        walls.append(time.perf_counter() - t0)
+        if code != 0:
+            raise RuntimeError(f"vislam run {path} failed with status {code}")
     summary = json.loads((out / "summary.json").read_text())
     poses = read_trajectory(out / "trajectory.tum", "tum").poses
     summary["altitude_range_flat_m"] = altitude_ranges(poses)[1]
-    summary["wall_s"] = wall
+    summary["wall_s"] = min(walls)
+    summary["wall_runs_s"] = walls
     summary["poses"] = poses
     return summary
 
@@ -143,12 +149,13 @@ def other_year_files(folder: Path, steps: int) -> dict:
     return out
 
 
-def file_row(path: Path, folder: Path) -> dict:
-    """The figures of one file under the default ``vislam run``."""
-    s = vislam_run(path, folder / "run")
+def file_row(path: Path, folder: Path, repeat: int = 1) -> dict:
+    """The figures of one file under the default ``vislam run`` (timed ``repeat`` times)."""
+    s = vislam_run(path, folder / "run", repeat=repeat)
     cfg = s["model"].get("config", {})
     row = {k: s.get(k) for k in ("altitude_range_m", "altitude_range_flat_m",
-                                 "gate_accept_share", "mean_nis", "runtime_s", "wall_s")}
+                                 "gate_accept_share", "mean_nis", "runtime_s", "wall_s",
+                                 "wall_runs_s")}
     row["expected_nis"] = expected_nis(SlamConfig(sigma_px=cfg.get("sigma_px", 1.0)))
     row["filter"] = s.get("filter", "ekf")
     if row["mean_nis"] is None and s.get("nis_per_dof") is not None:
@@ -225,6 +232,8 @@ def main(argv=None) -> int:
     ap.add_argument("--json", metavar="OUT", help="also write the figures as JSON to OUT")
     ap.add_argument("--seeds", type=int, default=3, help="clean drives of the stripped figure")
     ap.add_argument("--steps", type=int, default=1000, help="steps of each simulated drive")
+    ap.add_argument("--repeat", type=int, default=3, help="runs of each file's command; its "
+                    "time is the least (default 3)")
     ap.add_argument("--figure", metavar="PNG", help="also draw the older-keys simulated file's "
                     "runs (report's model, measured model, the true path) into PNG")
     args = ap.parse_args(argv)
@@ -240,7 +249,7 @@ def main(argv=None) -> int:
         tmp = Path(tmp)
         files = {f"real {p.name}": p for p in paths} | other_year_files(tmp, args.steps)
         for label, path in files.items():
-            rows[label] = file_row(path, tmp)
+            rows[label] = file_row(path, tmp, args.repeat)
         strip = stripped_rows(tmp, args.seeds, args.steps)
         if args.figure:
             label = "older keys (.npz)"
@@ -259,6 +268,9 @@ def main(argv=None) -> int:
             ("gate_accept_share", 7, 3), ("mean_nis", 5, 2), ("expected_nis", 5, 2),
             ("runtime_s", 7, 1), ("wall_s", 8, 1))]
         print(f"{label:<22s} " + " ".join(cells))
+    print(f"command: the least of {args.repeat} runs in this process (runs: "
+          + "; ".join(f"{label} " + ", ".join(f"{w:.1f}" for w in r["wall_runs_s"])
+                      for label, r in rows.items()) + " s)")
     for label, r in rows.items():
         print(f"\n{label}: filter {r['filter']}, model '{r['model']}', applied: "
               + ("; ".join(r["applied"]) or "nothing"))

@@ -209,23 +209,29 @@ def measured_03(ds):
     return corr.apply(ds), cfg
 
 
-def estimator_times(ds, cfg, target: float) -> dict:
+def estimator_times(ds, cfg, target: float, repeat: int = 3) -> dict:
     """Wall times (s) of the default MSCKF (with its target), the joint EKF, the fixed-lag
-    smoother (1 s lag) and the batch optimum on one dataset (the last two with GTSAM)."""
+    smoother (1 s lag) and the batch optimum on one dataset (the last two with GTSAM); the
+    two filters' the least of ``repeat`` runs (this machine's speed varies by up to 2x from
+    one minute to the next)."""
     from vislam_lib.optimum import batch_optimum, fixed_lag_smoother
 
     out = {}
-    for name, fn in [("msckf", lambda: slam.run_msckf(ds, cfg)),
-                     ("joint EKF", lambda: slam.run_slam(ds, cfg)),
-                     ("smoother (1 s lag)", lambda: fixed_lag_smoother(ds, cfg, lag=1.0)),
-                     ("batch", lambda: batch_optimum(ds, cfg))]:
-        t = time.perf_counter()
+    for name, fn, runs in [("msckf", lambda: slam.run_msckf(ds, cfg), repeat),
+                           ("joint EKF", lambda: slam.run_slam(ds, cfg), repeat),
+                           ("smoother (1 s lag)", lambda: fixed_lag_smoother(ds, cfg, lag=1.0),
+                            1),
+                           ("batch", lambda: batch_optimum(ds, cfg), 1)]:
+        walls = []
         try:
-            fn()
+            for _ in range(max(1, runs)):
+                t = time.perf_counter()
+                fn()
+                walls.append(time.perf_counter() - t)
         except FilterHealthError as err:  # the smoother breaks down on the real 03
             out[name] = f"failed ({str(err)[:60]}...)"
             continue
-        out[name] = time.perf_counter() - t
+        out[name] = min(walls)
     out["msckf within target"] = bool(out["msckf"] <= target)
     return out
 
@@ -261,6 +267,8 @@ def main(argv=None) -> int:
                     help="steps of the dense filter to run (default 200, all; fewer: the 200 "
                     "are estimated from these, about 5-10 s per step)")
     ap.add_argument("--sample", type=int, default=100, help="steps sampled for the syrk ratio")
+    ap.add_argument("--repeat", type=int, default=3, help="part 6: runs of each filter, the "
+                    "least time counts (default 3)")
     ap.add_argument("--skip-real", action="store_true")
     ap.add_argument("--skip-long", action="store_true")
     ap.add_argument("--skip-dense", action="store_true")
@@ -344,7 +352,7 @@ def main(argv=None) -> int:
                              TARGETS["msckf_real_03"]))
         if long_ds is not None:
             sets.append(("long", long_ds, slam.SlamConfig(), TARGETS["msckf_long"]))
-        report["estimators"] = {name: estimator_times(ds, cfg, target)
+        report["estimators"] = {name: estimator_times(ds, cfg, target, args.repeat)
                                 for name, ds, cfg, target in sets}
         for name, times in report["estimators"].items():
             print(f"  {name}: " + ", ".join(f"{k} {v:.2f} s" if isinstance(v, float) else
