@@ -64,6 +64,7 @@ GROSS_ROUNDS = 3  # at most this many gross errors are taken out of one track
 #: this many times (a feature tracker that slips onto another point mid-track leaves two
 #: consistent pieces)
 SPLIT_ROUNDS = 2
+SPLIT_MIN = 4  # the fewest sightings of a track split in halves
 #: a start for the multi-view fit from any positive disparity: a far point is fitted too
 _START_LIMITS = TriangulationLimits(min_disparity=1e-3, min_depth=0.0, max_depth=np.inf)
 
@@ -542,7 +543,7 @@ def _halves(failed):
     sel, masks = [], []
     for k, mk in failed:
         idx = np.flatnonzero(mk)
-        if len(idx) < 4:
+        if len(idx) < SPLIT_MIN:
             continue
         for half in (idx[:len(idx) // 2], idx[len(idx) // 2:]):
             m_h = np.zeros_like(mk)
