@@ -23,9 +23,9 @@ and the point triangulated again without it; the χ² gate then tests the whole 
 track that fails is tested again in halves, each with a point of its own (then the halves
 that fail, ``SPLIT_ROUNDS`` times): a feature tracker that slips onto another point midway
 leaves two consistent tracks, and on the real 03 the gate's rejections had grown with a
-track's length. When the drive ends, every open track is used. Every observation row gets a status
-(``landmark_health.STATUS``: used, gated, or unused: a track of one sighting, or a point that
-does not triangulate). A step's update takes whichever form costs fewer flops: the
+track's length. When the drive ends, every open track is used. Every observation row gets a
+status (``landmark_health.STATUS``: used, gated, or unused: a track of one sighting, or a
+point that does not triangulate). A step's update takes whichever form costs fewer flops: the
 information form (one N x N solve) or the Kalman form over its m rows (m < N).
 """
 
@@ -529,8 +529,8 @@ class _Book:
             self.m += 3 * int(ln[ok].sum())
             self.nis.extend(nis[ok].tolist())  # per degree of freedom
             self.expected.extend(gated_nis_per_dof(gate_p, 3 * int(k) - 3) for k in ln[ok])
-            used = tg.ids[sel][ok]
-            c["reinitialized"] += int(np.isfinite(self.landmarks[used, 0]).sum())
+            used = tg.ids[sel][ok]  # both halves of a track: the map keeps the second's point
+            c["reinitialized"] += int(np.isfinite(self.landmarks[np.unique(used), 0]).sum())
             self.landmarks[used] = f[ok]
             self.lm_covs[used] = np.linalg.inv(info[ok])
         bad = tri & ~ok
@@ -539,7 +539,8 @@ class _Book:
 
 def _halves(failed):
     """``(sel (h,), mask (h, n))``: the first and the second half of the sightings of each
-    failed track ``(index, mask (n,))`` that has at least 4 (each half at least 2)."""
+    failed track ``(index, mask (n,))`` that has at least ``SPLIT_MIN`` (4: each half at
+    least 2)."""
     sel, masks = [], []
     for k, mk in failed:
         idx = np.flatnonzero(mk)
