@@ -10,9 +10,10 @@ name       command that makes it (bit for bit)                                  
 The files are not committed (``data/*.npz`` is git-ignored): :func:`lesson_path` writes them
 into the project's ``data/`` folder the first time they are asked for, or into
 ``$VISLAM_DATA`` when that is set, or ``~/.cache/vislam`` when ``data/`` is not writable.
-Their sha256 is recorded in :data:`LESSONS` so a test can check that regenerating them gives
-the same bytes (on the same numpy and zlib; another platform may round a last bit
-differently, see ``data/README.md``).
+Their sha256 is recorded in :data:`LESSONS`: regenerating them on the same platform gives the
+same bytes. Another CPU's floating-point library, numpy or zlib may round a last bit
+differently (``data/README.md``), so each also has a :func:`fingerprint` (its sizes and the
+sums of its arrays) that any platform reproduces to 1e-9.
 
 First use is safe from several processes at once (parallel ``vislam run`` calls, lesson
 kernels): each writes its own temporary file beside the target and renames it into place
@@ -34,12 +35,14 @@ from .npz_reader import load
 from .npz_writer import save
 
 __all__ = ["Lesson", "LESSONS", "data_dir", "lesson_path", "load_lesson", "generate_lesson",
-           "sha256"]
+           "sha256", "fingerprint", "matches_fingerprint"]
 
 
 @dataclass(frozen=True)
 class Lesson:
-    """How a lesson dataset is made: ``simulate(scenario, n_steps, seed)`` with the defaults."""
+    """How a lesson dataset is made: ``simulate(scenario, n_steps, seed)`` with the defaults;
+    ``sha256`` the bytes on the platform that recorded it, ``fingerprint`` what every platform
+    reproduces (:func:`fingerprint`)."""
 
     name: str
     scenario: str
@@ -47,6 +50,7 @@ class Lesson:
     n_steps: int
     sha256: str
     about: str
+    fingerprint: tuple = ()
 
     @property
     def command(self) -> str:
@@ -56,11 +60,35 @@ class Lesson:
 
 LESSONS = {
     "short": Lesson("short", "urban", 1, 1000,
-                    "0585f17add62076603d5e2e1ffc5d4ef8f08d11f08cb553882c5c4a470757903",
-                    "about 1000 steps and several thousand landmarks, like the course's 03"),
+                    "5b90bcb3b784657988fe67b430f0d8ba079884fbe39c2a424c965053f7c7e06b",
+                    "about 1000 steps and several thousand landmarks, like the course's 03",
+                    fingerprint=(
+                        ("features", (4, 6414, 1000), 107639792.72132716),
+                        ("time_stamps", (1, 1000), 1504896049922.768),
+                        ("linear_velocity", (3, 1000), 9774.796479805635),
+                        ("angular_velocity", (3, 1000), -38.19082290344257),
+                        ("K", (3, 3), 2026.9275239999997),
+                        ("b", (), 0.6),
+                        ("imu_T_cam", (4, 4), 2.0955200082577057),
+                        ("gt_poses", (1000, 4, 4), -69709.14139251385),
+                        ("gt_landmarks", (3, 6414), -558354.0350577934),
+                        ("gt_outlier", (0, 2), 0.0),
+                    )),
     "long": Lesson("long", "urban", 10, 3000,
-                   "748e2cc13b2904597c52649df13c4defbba97cbc22decb5f3da17450921a3ebd",
-                   "about 3000 steps and more than 10000 landmarks, like the course's 10"),
+                   "74ea9bba171f52f56d6c96ba9adec144183fb1d02f321dba476e2d13fd40a9ce",
+                   "about 3000 steps and more than 10000 landmarks, like the course's 10",
+                   fingerprint=(
+                       ("features", (4, 19248, 3000), 139327897.8703057),
+                       ("time_stamps", (1, 3000), 4532214449824.522),
+                       ("linear_velocity", (3, 3000), 29134.978141314386),
+                       ("angular_velocity", (3, 3000), 13.215839686208275),
+                       ("K", (3, 3), 2026.9275239999997),
+                       ("b", (), 0.6),
+                       ("imu_T_cam", (4, 4), 2.0955200082577057),
+                       ("gt_poses", (3000, 4, 4), 2891598.789213855),
+                       ("gt_landmarks", (3, 19248), 18770034.563846827),
+                       ("gt_outlier", (0, 2), 0.0),
+                   )),
 }
 
 
@@ -94,6 +122,26 @@ def sha256(path) -> str:
     return h.hexdigest()
 
 
+def fingerprint(path) -> tuple:
+    """What any platform reproduces of a lesson file: ``((key, shape, sum), ...)`` of its
+    numeric arrays in file order, each sum in float64 (a last bit rounded differently moves a
+    sum by about 1e-12 of itself; one observation more or less, by 1e-6)."""
+    import numpy as np
+
+    with np.load(path, allow_pickle=False) as z:
+        return tuple((k, tuple(z[k].shape), float(np.sum(z[k], dtype=np.float64)))
+                     for k in z.files if z[k].dtype.kind in "fiub")
+
+
+def matches_fingerprint(path, recorded, rtol: float = 1e-9) -> bool:
+    """Whether the lesson file at ``path`` has the ``recorded`` :func:`fingerprint` (the
+    same arrays and shapes, every sum within ``rtol``)."""
+    got = fingerprint(path)
+    return len(got) == len(recorded) and all(
+        k == k0 and tuple(sh) == tuple(sh0) and abs(x - x0) <= rtol * max(abs(x0), 1.0)
+        for (k, sh, x), (k0, sh0, x0) in zip(got, recorded, strict=True))
+
+
 def generate_lesson(name: str, path=None, *, progress: bool = True) -> Path:
     """Simulate lesson dataset ``name`` and write it to ``path`` (default: in
     :func:`data_dir`); prints progress to stderr unless ``progress=False``."""
@@ -111,9 +159,15 @@ def generate_lesson(name: str, path=None, *, progress: bool = True) -> Path:
     save(path, ds)
     if progress:
         digest = sha256(path)
-        note = "" if digest == lesson.sha256 else (
-            f" (its sha256 {digest[:12]}... differs from the recorded {lesson.sha256[:12]}...: "
-            "another numpy/zlib version; the data are equivalent up to rounding)")
+        if digest == lesson.sha256:
+            note = ""
+        elif matches_fingerprint(path, lesson.fingerprint):
+            note = (f" (its sha256 {digest[:12]}... differs from the recorded "
+                    f"{lesson.sha256[:12]}...: this platform rounds a last bit differently; "
+                    "its sizes and sums match the recorded ones)")
+        else:
+            note = (f" (WARNING: its sha256 {digest[:12]}... and its sums differ from the "
+                    "recorded ones: these are not the lessons' data)")
         print(f"vislam: wrote {path} in {time.perf_counter() - t0:.1f} s{note}",
               file=sys.stderr, flush=True)
     return path
