@@ -131,6 +131,19 @@ def test_the_nees_verdict_follows_the_one_run_band(value, verdict, tail):
     assert f": {verdict}," in line and line.endswith(tail)
 
 
+@pytest.mark.parametrize("per_dof, words", [
+    (0.944, "as large as the filter predicts (+2 %, within 10 %)"),
+    (0.836, "smaller than the filter predicts (-10 %)"),
+    (1.2, "larger than the filter predicts (+29 %)")])
+def test_the_nis_verdict_allows_ten_percent(per_dof, words):
+    """A file without ground truth: the tracks' mean NIS per dof against its gated mean is
+    'as predicted' within 10 %, else larger or smaller, with the difference in per cent."""
+    summary = {"mode": "slam", "data": "x", "steps": 10, "duration_s": 1.0,
+               "gate_accept_share": 0.9, "nis_per_dof": per_dof, "nis_per_dof_expected": 0.929}
+    line = next(ln for ln in report(summary) if ln.startswith("mean NIS per degree"))
+    assert f"the tracks' residuals are {words} (lesson 07)." in line
+
+
 # ---------------------------------------------------------------- the files
 def test_the_files_listed_are_the_manifest(slam_run):
     out, stdout = slam_run

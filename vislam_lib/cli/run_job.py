@@ -394,13 +394,19 @@ def report(summary: dict) -> list[str]:
         expected = 4 * chi2.cdf(gate, 6) / chi2.cdf(gate, 4)  # E[χ²₄ | χ²₄ < gate]
         lines.append(f"mean NIS {_num(nis)} of the accepted observations against "
                      f"{expected:.2f} expected behind the gate (4 without it): the residuals "
-                     f"are {'larger' if nis > expected else 'smaller'} than the filter predicts "
-                     "(lesson 05).")
+                     f"are {_against_prediction(nis, expected)} (lesson 05).")
     per_dof = g("nis_per_dof")
     if per_dof is not None and not has_gt and mode != "dead-reckoning":
         exp = g("nis_per_dof_expected") or 1.0
         lines.append(f"mean NIS per degree of freedom {_num(per_dof)} of the accepted feature "
                      f"tracks against {exp:.3f} expected behind the gate (1 without it): the "
-                     f"tracks' residuals are {'larger' if per_dof > exp else 'smaller'} than "
-                     "the filter predicts (lesson 07).")
+                     f"tracks' residuals are {_against_prediction(per_dof, exp)} (lesson 07).")
     return lines
+
+
+def _against_prediction(nis: float, expected: float) -> str:
+    """How a mean NIS compares with its expectation: within 10 % it is as predicted."""
+    rel = nis / expected - 1.0
+    if abs(rel) <= 0.10:
+        return f"as large as the filter predicts ({100 * rel:+.0f} %, within 10 %)"
+    return f"{'larger' if rel > 0 else 'smaller'} than the filter predicts ({100 * rel:+.0f} %)"
