@@ -92,7 +92,7 @@ def test_the_nbgrader_config_imports_vislam_lib_only_in_its_hook():
     assert {m for m, _, _ in imports(hooks[1]) if is_vislam(m)} == {"vislam_lib.course.grading"}
     assert callable(course.stub_library_dir)
     text = path.read_text(encoding="utf-8")
-    assert "c.Execute.timeout = 60 " in text and \
+    assert "c.Execute.timeout = 300 " in text and \
         "c.Execute.on_notebook_start = _vislam_bound_message_waits" in text
     assert path.read_text(encoding="utf-8").startswith(_CONFIG_HEADER)
 

@@ -615,6 +615,8 @@ def test_real_lesson_passes_on_the_solution_and_fails_on_its_stubs(path, tmp_pat
     nb_path = out / "notebooks" / path.name
     n = first_exercise(nbformat.read(nb_path, 4))
     run = run_notebook(nb_path, root=out)
+    assert run.aborted is None, f"{path.name}: the student's run stopped at cell " \
+        f"{run.aborted[0] + 1 if run.aborted else '?'}: {run.aborted}"
     early = {f"cell {i + 1}": f"{e.ename}: {e.evalue[:200]}" for i, e in run.errors.items()
              if i < n}
     assert not early, (

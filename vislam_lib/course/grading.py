@@ -47,6 +47,9 @@ _ANSI = re.compile(r"\x1b\[[0-9;]*[A-Za-z]")
 _WIDGET_CALL = re.compile(r"\b(interact|interactive|interact_manual|interactive_output)\s*\(|"
                           r"\w+_explorer\s*\(")
 WIDGET_STUB = "# a widget: not run when grading (run the lesson in JupyterLab to use it)"
+#: s per cell when a lesson is run for grading: its slowest cells take about a minute on a
+#: slow 2-core machine under load; a stalled cell still fails, naming the cell
+CELL_TIMEOUT = 300
 _HEADING = re.compile(r"^#{1,6}\s+(.+?)\s*$", re.M)
 
 
@@ -178,7 +181,8 @@ def exercise_title(nb, index: int) -> str:
     return ""
 
 
-def execute_cells(nb, cwd, *, root=None, timeout: int = 60, kernel_name: str = "python3"):
+def execute_cells(nb, cwd, *, root=None, timeout: int = CELL_TIMEOUT,
+                  kernel_name: str = "python3"):
     """Execute notebook ``nb`` (a NotebookNode, modified in place) in folder ``cwd``.
 
     Errors are allowed: every cell runs; ``timeout`` bounds each cell (s). ``root`` (a
@@ -294,7 +298,7 @@ class NotebookRun:
         return "\n".join(lines)
 
 
-def run_notebook(path, *, root=None, timeout: int = 60, upto: int | None = None,
+def run_notebook(path, *, root=None, timeout: int = CELL_TIMEOUT, upto: int | None = None,
                  widgets: bool = False) -> NotebookRun:
     """Execute the notebook at ``path`` in its folder (first ``upto`` cells if given), each
     cell within ``timeout`` s; cells that build a live widget are not run unless ``widgets``.

@@ -196,7 +196,7 @@ def _student_readme(lessons: list[LessonNotebook], lib: list[LibraryExercise],
         "exercise (its id and the heading above it) or library function to complete, and the",
         "first earlier error in the notebook. A test switches off the library functions its",
         "exercise re-implements, for your answer only: an answer that calls them fails with a",
-        "message saying so. Each cell has at most 60 s. When all your exercises are done,",
+        "message saying so. Each cell has at most 300 s. When all your exercises are done,",
         "`pytest` passes. " + (
             "Your instructor grades with more (hidden) tests, so also check your results "
             "against the lesson's text." if hidden else

@@ -32,7 +32,8 @@ _FIRST = _ASSIGNMENTS[0] if _ASSIGNMENTS else ""
 
 c.CourseDirectory.root = _ROOT
 c.CourseDirectory.course_id = "vislam"
-c.Execute.timeout = 60  # s per cell: a stalled cell fails within a minute, naming the cell
+c.Execute.timeout = 300  # s per cell: a lesson's slowest cells take about a minute on a slow
+# 2-core machine under load; a stalled cell fails within five minutes, naming the cell
 c.Autograde.exclude_overwriting = {a: list(_VISLAM["exercise_modules"]) for a in _ASSIGNMENTS}
 
 

@@ -4,7 +4,7 @@ Run `pytest` in this folder (or `pytest -k 02` for one lesson: only that lesson 
 The lessons graded are those the release listed in tests/lessons.json (by id and name): a
 stray copy of a notebook is not graded, and a listed lesson that is missing fails.
 Each lesson notebook is executed once, top to bottom, errors allowed, each cell within
-VISLAM_CELL_TIMEOUT seconds (60), widget cells left out; a test fails when its test cell
+VISLAM_CELL_TIMEOUT seconds (300), widget cells left out; a test fails when its test cell
 raised, and the message names the exercise by its id and section, its points, what to
 complete and the first earlier error (for example a library function you have not
 implemented yet). The instructor grades these test cells with nbgrader, from the
@@ -24,7 +24,7 @@ ROOT = Path(__file__).resolve().parents[1]
 LESSONS = json.loads((ROOT / "tests" / "lessons.json").read_text(encoding="utf-8"))["lessons"]
 NOTEBOOKS = [ROOT / lesson["notebook"] for lesson in LESSONS]
 MISSING = [lesson for lesson in LESSONS if not (ROOT / lesson["notebook"]).is_file()]
-TIMEOUT = min(60, int(os.environ.get("VISLAM_CELL_TIMEOUT", "60")))
+TIMEOUT = min(300, int(os.environ.get("VISLAM_CELL_TIMEOUT", "300")))
 CASES = [(nb, cell) for nb in NOTEBOOKS if nb.is_file()
          for cell in grade_cells(nbformat.read(nb, 4))]
 
