@@ -21,8 +21,10 @@ from vislam_lib.core.slam.msckf import (
     SIGHTING_ALPHA,
     _halves,
     _information,
+    _Model,
     _schur_information,
     _stacked_rows,
+    _Step,
     _tracks_information,
     _triangulate_robustly,
     _update,
@@ -66,6 +68,10 @@ def test_track_jacobians_match_finite_differences():
     # a global rigid motion changes no pixel: H_pose g + H_f (ρ + φ × f) = 0
     g = rng.standard_normal(6)
     assert np.allclose(Hp @ g + Hf @ (g[:3] + hat(g[3:]) @ f), 0, atol=1e-9)
+    # the same with the poses' optical_T_world given (the filter computes it once a step)
+    C = CAM_T_IMU @ np.linalg.inv(poses)
+    for a, b in zip(track_jacobians(K_S, CAM_T_IMU, None, f, C=C), (z, Hp, Hf), strict=False):
+        assert np.allclose(a, b, rtol=1e-12, atol=1e-9)
 
 
 def test_triangulation_recovers_the_point():
@@ -99,15 +105,15 @@ def test_null_space_update_equals_point_in_state_with_flat_prior():
         win.clone(t)
     z = track_jacobians(K_S, CAM_T_IMU, poses, f)[0] + rng.standard_normal((n, 4))
     z[:, 3] = z[:, 1]
-    V = np.eye(4)
 
     class Data:
         K_s, cam_T_imu = K_S, CAM_T_IMU
     Data.K, Data.b = K, B
     mask = np.ones((1, n), dtype=bool)
     fhat, tri = triangulate_tracks(K_S, CAM_T_IMU, K, B, win.clones[None], z[None], mask)
-    rows, ok, nis, _ = _tracks_information(win, Data, np.arange(n)[None], z[None], mask, fhat,
-                                           tri.copy(), V, None)
+    step = _Step(win, _Model(Data, SlamConfig(sigma_px=1.0, gate=None)), t=0)  # V = I
+    rows, ok, nis, _ = _tracks_information(step, np.arange(n)[None], z[None], mask, fhat,
+                                           tri.copy())
     assert ok[0]
     N = win.Sigma.shape[0]
     Lam, eta = _information([_schur_information(*rows)], N)
@@ -119,7 +125,7 @@ def test_null_space_update_equals_point_in_state_with_flat_prior():
     fp_, trip = triangulate_tracks(K_S, CAM_T_IMU, K, B, win.clones[[0, 1, 2, 3, 4, 0, 0, 0]][None],
                                    zpad, mpad)
     rowsp, okp, nisp, _ = _tracks_information(
-        win, Data, np.r_[np.arange(n), 0, 0, 0][None], zpad, mpad, fp_, trip.copy(), V, None)
+        step, np.r_[np.arange(n), 0, 0, 0][None], zpad, mpad, fp_, trip.copy())
     assert okp[0] and np.allclose(fp_, fhat) and np.isclose(nisp[0], nis[0])
     Lamp, etap = _information([_schur_information(*rowsp)], N)
     assert np.allclose(Lamp, Lam, atol=1e-9) and np.allclose(etap, eta, atol=1e-9)
@@ -236,11 +242,11 @@ def test_a_wrong_sighting_is_dropped_and_its_track_kept():
     class Data:
         K_s, cam_T_imu = K_S, CAM_T_IMU
     Data.K, Data.b = K, B
-    cfg = SlamConfig(sigma_px=0.5)
-    gross = float(stats.chi2.ppf(1 - SIGHTING_ALPHA, 3))
+    step = _Step(win, _Model(Data, SlamConfig(sigma_px=0.5)), t=0)
+    assert np.isclose(step.model.gross, stats.chi2.ppf(1 - SIGHTING_ALPHA, 3))  # Gaussian
     steps, mask = np.arange(n)[None], np.ones((1, n), dtype=bool)
-    fc, okc, mc = _triangulate_robustly(Data, win, steps, z[None], mask, cfg, None, gross)
-    fw, okw, mw = _triangulate_robustly(Data, win, steps, wrong[None], mask, cfg, None, gross)
+    fc, okc, mc = _triangulate_robustly(step, steps, z[None], mask)
+    fw, okw, mw = _triangulate_robustly(step, steps, wrong[None], mask)
     assert okc[0] and mc.all()  # nothing dropped from the clean track
     assert okw[0] and mw[0].tolist() == [True] * 5 + [False] + [True] * 2
     clean7 = triangulate_tracks(K_S, CAM_T_IMU, K, B, poses[None], z[None], mw)[0]

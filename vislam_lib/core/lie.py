@@ -98,10 +98,10 @@ def curly_hat(u) -> np.ndarray:
     """Curly hat (ad) of a twist: (..., 6) -> (..., 6, 6) ``[[ω^, v^], [0, ω^]]``."""
     u = _check(u, (6,), "curly_hat")
     A = np.zeros(u.shape[:-1] + (6, 6))
-    w_hat = _skew(u[..., 3:])
+    w_hat = hat(u[..., 3:])
     A[..., :3, :3] = w_hat
     A[..., 3:, 3:] = w_hat
-    A[..., :3, 3:] = _skew(u[..., :3])
+    A[..., :3, 3:] = hat(u[..., :3])
     return A
 
 
@@ -115,7 +115,7 @@ def odot(p) -> np.ndarray:
     p = _check(p, (4,), "odot")
     O = np.zeros(p.shape[:-1] + (4, 6))
     O[..., :3, :3] = p[..., 3, None, None] * np.eye(3)
-    O[..., :3, 3:] = -_skew(p[..., :3])
+    O[..., :3, 3:] = -hat(p[..., :3])
     return O
 
 
@@ -147,7 +147,7 @@ def exp_so3(w) -> np.ndarray:
     w = _check(w, (3,), "exp_so3")
     theta = np.linalg.norm(w, axis=-1)
     A, B, _ = rodrigues_coefficients(theta)
-    W = _skew(w)
+    W = hat(w)
     return np.eye(3) + np.expand_dims(A, (-1, -2)) * W + np.expand_dims(B, (-1, -2)) * (W @ W)
 
 
@@ -184,7 +184,7 @@ def left_jacobian_so3(w) -> np.ndarray:
     w = _check(w, (3,), "left_jacobian_so3")
     theta = np.linalg.norm(w, axis=-1)
     _, B, C = rodrigues_coefficients(theta)
-    W = _skew(w)
+    W = hat(w)
     return np.eye(3) + np.expand_dims(B, (-1, -2)) * W + np.expand_dims(C, (-1, -2)) * (W @ W)
 
 
@@ -197,7 +197,7 @@ def inv_left_jacobian_so3(w) -> np.ndarray:
     t2 = theta * theta
     D = np.where(small, 1 / 12 + t2 / 720 + t2 * t2 / 30240,
                  1 / ts**2 - np.cos(ts / 2) / (2 * ts * np.sin(ts / 2)))
-    W = _skew(w)
+    W = hat(w)
     return np.eye(3) - 0.5 * W + D[..., None, None] * (W @ W)
 
 
@@ -233,10 +233,16 @@ def exp_se3(xi) -> np.ndarray:
         T[:3, :3] += A * W + B * W2
         T[:3, 3] = xi[:3] + (B * W + C * W2) @ xi[:3]
         return T
-    phi = xi[..., 3:]
-    R = exp_so3(phi)
-    p = np.einsum("...ij,...j->...i", left_jacobian_so3(phi), xi[..., :3])
-    return make_pose(R, p)
+    w, rho = xi[..., 3:], xi[..., :3]  # the same formulas, vectorized over leading axes
+    A, B, C = (np.expand_dims(c, (-1, -2))
+               for c in rodrigues_coefficients(np.linalg.norm(w, axis=-1)))
+    W = hat(w)
+    W2 = W @ W
+    T = np.zeros(xi.shape[:-1] + (4, 4))
+    T[..., :3, :3] = np.eye(3) + A * W + B * W2  # exp(φ^)
+    T[..., :3, 3] = rho + np.einsum("...ij,...j->...i", B * W + C * W2, rho)  # J_l(φ) ρ
+    T[..., 3, 3] = 1.0
+    return T
 
 
 def log_se3(T) -> np.ndarray:
@@ -262,7 +268,7 @@ def adjoint(T) -> np.ndarray:
     A = np.zeros(T.shape[:-2] + (6, 6))
     A[..., :3, :3] = R
     A[..., 3:, 3:] = R
-    A[..., :3, 3:] = _skew(T[..., :3, 3]) @ R
+    A[..., :3, 3:] = hat(T[..., :3, 3]) @ R
     return A
 
 
@@ -283,7 +289,7 @@ def left_jacobian_se3(xi) -> np.ndarray:
                   (t2 + 2 * cs - 2) / (2 * ts**4))
     c3 = np.where(small, 1 / 120 - t2 / 2520 + t2**2 / 120960 - t2**3 / 9979200,
                   (2 * ts - 3 * sn + ts * cs) / (2 * ts**5))
-    P, F = _skew(rho), _skew(phi)
+    P, F = hat(rho), hat(phi)
     PF, FP = P @ F, F @ P
     FPF = F @ PF
     Q = (0.5 * P

@@ -128,9 +128,13 @@ def fingerprint(path) -> tuple:
     sum by about 1e-12 of itself; one observation more or less, by 1e-6)."""
     import numpy as np
 
+    out = []
     with np.load(path, allow_pickle=False) as z:
-        return tuple((k, tuple(z[k].shape), float(np.sum(z[k], dtype=np.float64)))
-                     for k in z.files if z[k].dtype.kind in "fiub")
+        for k in z.files:
+            a = z[k]  # each access reads the array from the file again: once
+            if a.dtype.kind in "fiub":
+                out.append((k, tuple(a.shape), float(np.sum(a, dtype=np.float64))))
+    return tuple(out)
 
 
 def matches_fingerprint(path, recorded, rtol: float = 1e-9) -> bool:

@@ -50,9 +50,9 @@ from .landmark_health import GATED, UPDATE
 from .robust import config_nis_distribution, weight_function
 from .update import compress_stereo, stereo_noise, stereo_rows
 
-__all__ = ["track_jacobians", "point_pixels", "triangulate_tracks", "project_out_feature",
-           "run_msckf", "sighting_d2", "gated_nis_per_dof", "DEFAULT_WINDOW", "SIGHTING_ALPHA",
-           "SPLIT_ROUNDS"]
+__all__ = ["track_jacobians", "pose_jacobian", "point_pixels", "triangulate_tracks",
+           "project_out_feature", "run_msckf", "sighting_d2", "gated_nis_per_dof",
+           "DEFAULT_WINDOW", "SIGHTING_ALPHA", "SPLIT_ROUNDS"]
 
 DEFAULT_WINDOW = 25  # clones; a track longer than this is used in pieces
 #: a sighting whose residual at its track's triangulated point is beyond the pixel model's
@@ -69,16 +69,24 @@ SPLIT_MIN = 4  # the fewest sightings of a track split in halves
 _START_LIMITS = TriangulationLimits(min_disparity=1e-3, min_depth=0.0, max_depth=np.inf)
 
 
-def track_jacobians(K_s, cam_T_imu, poses, f):
+def track_jacobians(K_s, cam_T_imu, poses, f, C=None):
     """Stereo pixels of world points f (..., 3), each seen from its poses (..., n, 4, 4)
     world_T_imu, with Jacobians: ``(z (..., n, 4), H_pose (..., n, 4, 6), H_f (..., n, 4, 3),
     q (..., n, 4))``. H_pose is w.r.t. the invariant error ``T = exp(ξ^) T̂`` of each pose,
-    ``[-H_f, H_f f^]``."""
+    ``[-H_f, H_f f^]``. ``C`` (..., n, 4, 4): the poses' optical_T_world
+    ``cam_T_imu poses⁻¹``, when already known (poses is then not read)."""
     f = np.asarray(f, dtype=float)
-    C = np.asarray(cam_T_imu) @ inv_se3(np.asarray(poses, dtype=float))  # optical_T_world
+    if C is None:
+        C = np.asarray(cam_T_imu) @ inv_se3(np.asarray(poses, dtype=float))
     z, H_f, q = point_pixels(K_s, C, f)
-    H_pose = np.concatenate([-H_f, H_f @ hat(f)[..., None, :, :]], axis=-1)
-    return z, H_pose, H_f, q
+    return z, pose_jacobian(H_f, f), H_f, q
+
+
+def pose_jacobian(H_f, f):
+    """(..., n, r, 6): the Jacobian of r pixel rows in the invariant errors ξ of their n poses,
+    from their Jacobian H_f (..., n, r, 3) in the world point f (..., 3): ``[-H_f, H_f f^]``
+    (``exp(ξ^) T̂`` moves the point by ``-(ρ + φ × f)`` relative to the pose)."""
+    return np.concatenate([-H_f, H_f @ hat(f)[..., None, :, :]], axis=-1)
 
 
 def triangulate_tracks(K_s, cam_T_imu, K, b, poses, z, mask=None, iterations: int = 4,
@@ -95,9 +103,11 @@ def triangulate_tracks(K_s, cam_T_imu, K, b, poses, z, mask=None, iterations: in
 
 
 def _triangulate(K_s, cam_T_imu, K, b, poses, z, mask=None, iterations: int = 4,
-                 min_depth: float = 1.0, weigh=None, sigma_px: float = 1.0, C=None):
+                 min_depth: float = 1.0, weigh=None, sigma_px: float = 1.0, C=None,
+                 imu_T_cam=None):
     """:func:`triangulate_tracks`, also returning the predicted pixels (g, n, 4) at f;
-    ``C`` (g, n, 4, 4): the optical_T_world of each sighting, when known."""
+    ``C`` (g, n, 4, 4): the optical_T_world of each sighting, and ``imu_T_cam``, when
+    known."""
     z = np.asarray(z, dtype=float)
     g = len(z)
     mask = np.ones(z.shape[:2], dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
@@ -105,7 +115,8 @@ def _triangulate(K_s, cam_T_imu, K, b, poses, z, mask=None, iterations: int = 4,
     zb, Tb = z[np.arange(g), best], poses[np.arange(g), best]
     p_c, _, ok = triangulate(zb, K, b, _START_LIMITS)
     p_c[~ok] = (0.0, 0.0, 10.0)  # a finite stand-in, never reported (ok stays False)
-    imu_T_cam = inv_se3(cam_T_imu)
+    if imu_T_cam is None:
+        imu_T_cam = inv_se3(cam_T_imu)
     s = p_c @ imu_T_cam[:3, :3].T + imu_T_cam[:3, 3]  # IMU frame
     f = np.einsum("gij,gj->gi", Tb[:, :3, :3], s) + Tb[:, :3, 3]
     if C is None:  # optical_T_world of each sighting
@@ -136,12 +147,13 @@ def point_pixels(K_s, C, f):
     return z, H_f, q
 
 
-def sighting_d2(K_s, cam_T_imu, poses, z, f, V, pose_covs=None):
+def sighting_d2(K_s, cam_T_imu, poses, z, f, V, pose_covs=None, C=None):
     """(g, n) NIS of each stereo sighting z (g, n, 4) at its point f (g, 3), seen from poses
     (g, n, 4, 4) with covariances ``pose_covs`` (g, n, 6, 6) of their invariant error (None:
     known poses): ``rᵀ (H_ξ Σ_ξ H_ξᵀ + V)⁻¹ r`` over the 3 rows of a compressed sighting
-    (uL, uR and v̄ = (vL + vR)/2), the point held at f."""
-    zp, Hp, Hf, _ = track_jacobians(K_s, cam_T_imu, poses, f)
+    (uL, uR and v̄ = (vL + vR)/2), the point held at f (``C``: as in
+    :func:`track_jacobians`)."""
+    zp, Hp, Hf, _ = track_jacobians(K_s, cam_T_imu, poses, f, C)
     shape = zp.shape[:-1]
     Hp, _, r, Vd = compress_stereo(Hp.reshape(-1, 4, 6), Hf.reshape(-1, 4, 3),
                                    (z - zp).reshape(-1, 4), V)
@@ -226,9 +238,36 @@ class _Window:
         return A @ self.Sigma[:6, :6] @ A.T
 
 
-def _tracks_information(win: _Window, ds, steps, z, mask, f, ok, V, gate_p, t: int = 0,
-                        weigh=None):
-    """The information of g tracks' projected, whitened rows, padded to n sightings (steps
+class _Model:
+    """What every step's tracks are tested with: the camera (``K_s``, ``cam_T_imu``,
+    ``imu_T_cam``, ``K``, ``b``, read from the Dataset once) and the pixel model of a
+    ``SlamConfig``: ``V = σ_px² I₄``, the gate's χ²₄ probability ``gate_p`` (None: no gate),
+    the robust weights ``weigh`` (None: Gaussian) and the gross-error threshold ``gross`` of
+    one compressed sighting's NIS."""
+
+    def __init__(self, ds, config: SlamConfig):
+        self.K_s, self.K, self.b = np.asarray(ds.K_s), np.asarray(ds.K), float(ds.b)
+        self.cam_T_imu = np.asarray(ds.cam_T_imu, dtype=float)
+        self.imu_T_cam = inv_se3(self.cam_T_imu)
+        self.config = config
+        self.V = config.sigma_px**2 * np.eye(4)
+        self.gate_p = None if config.gate is None else float(stats.chi2.cdf(config.gate, 4))
+        self.weigh = weight_function(config, d=3)  # a compressed stereo sighting has 3 rows
+        self.gross = float(config_nis_distribution(config, d=3).ppf(1.0 - SIGHTING_ALPHA))
+
+
+class _Step:
+    """One step's tracks are tested at its window ``win``, whose clones stay fixed until the
+    step's update: each clone's optical_T_world ``C`` (c, 4, 4) is computed once."""
+
+    def __init__(self, win: _Window, model: _Model, t: int):
+        self.win, self.model, self.t = win, model, t
+        self.C = model.cam_T_imu @ inv_se3(win.clones)
+
+
+def _tracks_information(step: _Step, steps, z, mask, f, ok):
+    """The information of g tracks' projected, whitened rows at a ``step`` (its window,
+    camera and pixel model, :class:`_Step`), padded to n sightings (steps
     (g, n), pixels z (g, n, 4), ``mask`` (g, n) the sightings that exist; a padded one names
     a clone of its track), at their points f (g, 3) where ok (g,) (from
     :func:`triangulate_tracks`): ``(rows, ok (g,), nis (g,), info (g, 3, 3))``, rows the
@@ -250,6 +289,8 @@ def _tracks_information(win: _Window, ds, steps, z, mask, f, ok, V, gate_p, t: i
     weight ``(I + M)⁻¹``: ``|ỹ|² - (F̃ᵀ ỹ)ᵀ (F̃ᵀ F̃)⁻¹ F̃ᵀ ỹ``, ``ỹ = L⁻¹ r``, ``F̃ = L⁻¹ H_f``,
     ``L Lᵀ = I + M``. A padded sighting enters as zero rows of H_f, H_x and r, which add
     nothing to any of these."""
+    win, model = step.win, step.model
+    V, gate_p, weigh = model.V, model.gate_p, model.weigh
     g0, n = steps.shape
     out_nis, out_info = np.full(g0, np.inf), np.zeros((g0, 3, 3))
     if not ok.any():
@@ -258,14 +299,13 @@ def _tracks_information(win: _Window, ds, steps, z, mask, f, ok, V, gate_p, t: i
     slot = np.searchsorted(win.steps, steps[tri])
     z, f, mask = z[tri], f[tri], mask[tri]
     g = len(tri)
-    zp, Hp, Hf, _ = track_jacobians(ds.K_s, ds.cam_T_imu, win.clones[slot], f)
-    Hp, Hf, r, Vd = compress_stereo(Hp.reshape(g * n, 4, 6), Hf.reshape(g * n, 4, 3),
-                                    (z - zp).reshape(g * n, 4), V)
-    w = (1.0 / np.sqrt(Vd)) * mask.reshape(-1, 1)  # whiten to unit noise; padding: 0
+    zp, Hf, _ = point_pixels(model.K_s, step.C[slot], f)  # compressed to 3 rows (V = σ²I)
+    Hf, r = stereo_rows(Hf.reshape(g * n, 4, 3)), stereo_rows((z - zp).reshape(g * n, 4))
+    w = (1.0 / np.sqrt(stereo_noise(V))) * mask.reshape(-1, 1)  # whiten; padding: 0
     if weigh is not None:  # a robust model: sighting i has the noise V / wᵢ
         w = w * np.sqrt(weigh(np.sum((r * w) ** 2, axis=1)))[:, None]
-    Hp = (Hp * w[..., None]).reshape(g, n, 3, 6)
     Hf = (Hf * w[..., None]).reshape(g, n, 3, 3)
+    Hp = pose_jacobian(Hf, f)  # (g, n, 3, 6), whitened as H_f is
     r = (r * w).reshape(g, n, 3)
     cols = (6 + 6 * slot[:, :, None] + np.arange(6)).reshape(g, 6 * n)
     c = len(win.clones)  # Σ_c of each track, gathered by 6 x 6 clone blocks: (g, 6n, 6n)
@@ -278,7 +318,7 @@ def _tracks_information(win: _Window, ds, steps, z, mask, f, ok, V, gate_p, t: i
     try:
         L = np.linalg.cholesky(M)
     except np.linalg.LinAlgError as err:
-        raise FilterHealthError(f"step {t}: the innovation covariance of a track "
+        raise FilterHealthError(f"step {step.t}: the innovation covariance of a track "
                                 "is not positive definite") from err
     Y = np.linalg.solve(L, np.concatenate([r.reshape(g, 3 * n, 1), Hf.reshape(g, 3 * n, 3)],
                                           axis=-1))
@@ -428,40 +468,39 @@ def run_msckf(ds, config: SlamConfig | None = None, window: int = DEFAULT_WINDOW
         return _run(ds, config, int(window), progress, T0)
 
 
-def _triangulate_robustly(ds, win: _Window, steps, z, mask, config, weigh, gross: float):
+def _triangulate_robustly(step: _Step, steps, z, mask):
     """Triangulate g tracks (steps (g, n), pixels z (g, n, 4), ``mask`` (g, n)) at the
     window's clones; while the sighting farthest from a track's point is a gross error there
-    (its :func:`sighting_d2` beyond ``gross``), drop it and triangulate the track again (at
-    most ``GROSS_ROUNDS`` times):
+    (its :func:`sighting_d2` beyond the model's ``gross``), drop it and triangulate the track
+    again (at most ``GROSS_ROUNDS`` times):
     ``(f (g, 3), ok (g,), mask (g, n))``, ok False where fewer than 2 sightings remain."""
+    win, m = step.win, step.model
     slot = np.searchsorted(win.steps, steps)
-    poses = win.clones[slot]
-    C = (np.asarray(ds.cam_T_imu) @ inv_se3(win.clones))[slot]  # optical_T_world
-    kw = dict(min_depth=config.limits.min_depth, weigh=weigh, sigma_px=config.sigma_px)
-    f, ok, zp = _triangulate(ds.K_s, ds.cam_T_imu, ds.K, ds.b, poses, z, mask, C=C, **kw)
-    V = config.sigma_px**2 * np.eye(4)
-    Vd = stereo_noise(V)
+    poses, C = win.clones[slot], step.C[slot]
+    kw = dict(min_depth=m.config.limits.min_depth, weigh=m.weigh, sigma_px=m.config.sigma_px,
+              imu_T_cam=m.imu_T_cam)
+    f, ok, zp = _triangulate(m.K_s, m.cam_T_imu, m.K, m.b, poses, z, mask, C=C, **kw)
+    Vd = stereo_noise(m.V)
     todo = np.flatnonzero(ok)
     for _ in range(GROSS_ROUNDS):  # the sighting farthest from its point, if a gross error
         e = stereo_rows((z[todo] - zp[todo]).reshape(-1, 4)) ** 2 / Vd  # its NIS is at most
         plain = np.where(mask[todo], e.sum(axis=1).reshape(mask[todo].shape), -np.inf)  # this
         worst = np.argmax(plain, axis=1)
-        cand = plain[np.arange(len(todo)), worst] > gross
+        cand = plain[np.arange(len(todo)), worst] > m.gross
         todo, worst = todo[cand], worst[cand]
         if not len(todo):
             break
-        k = 6 + 6 * np.searchsorted(win.steps, steps[todo, worst])[:, None, None] + np.arange(6)
+        k = 6 + 6 * slot[todo, worst][:, None, None] + np.arange(6)
         cov = win.Sigma[np.swapaxes(k, -1, -2), k]  # (., 6, 6): the sighting's clone
-        d2 = sighting_d2(ds.K_s, ds.cam_T_imu, poses[todo, worst][:, None],
-                         z[todo, worst][:, None], f[todo], V, cov[:, None])[:, 0]
-        todo, worst = todo[d2 > gross], worst[d2 > gross]
+        d2 = sighting_d2(m.K_s, m.cam_T_imu, None, z[todo, worst][:, None], f[todo], m.V,
+                         cov[:, None], C=C[todo, worst][:, None])[:, 0]
+        todo, worst = todo[d2 > m.gross], worst[d2 > m.gross]
         if not len(todo):
             break
         mask = mask.copy()
         mask[todo, worst] = False
-        f[todo], ok[todo], zp[todo] = _triangulate(ds.K_s, ds.cam_T_imu, ds.K, ds.b,
-                                                   poses[todo], z[todo], mask[todo],
-                                                   C=C[todo], **kw)
+        f[todo], ok[todo], zp[todo] = _triangulate(m.K_s, m.cam_T_imu, m.K, m.b, poses[todo],
+                                                   z[todo], mask[todo], C=C[todo], **kw)
         ok &= mask.sum(axis=1) >= 2
         todo = todo[ok[todo]]
     return f, ok, mask
@@ -504,16 +543,16 @@ class _Book:
         self.nis, self.expected = [], []
         self.parts, self.m = [], 0
 
-    def use(self, win, ds, tg, V, gate_p, t, weigh, sel, mask, f, tri, retry: bool):
-        """Test the tracks ``sel`` of ``tg`` (their sightings ``mask`` (s, n), points f
-        (s, 3), ``tri`` (s,) triangulated); keep the rows of those that pass, book every
-        sighting (a ``retry`` piece's were booked gated with its whole track). Returns the
-        failed ones as ``[(index into tg, mask (n,)), ...]``."""
+    def use(self, step: _Step, tg: _TrackGroup, sel, mask, f, tri, retry: bool):
+        """Test the tracks ``sel`` of ``tg`` at a step (their sightings ``mask`` (s, n),
+        points f (s, 3), ``tri`` (s,) triangulated); keep the rows of those that pass, book
+        every sighting (a ``retry`` piece's were booked gated with its whole track). Returns
+        the failed ones as ``[(index into tg, mask (n,)), ...]``."""
         c = self.counts
         nb = int(np.flatnonzero(mask.any(axis=0)).max()) + 1
-        rows, ok, nis, info = _tracks_information(
-            win, ds, tg.steps[sel, :nb], tg.z[sel, :nb], mask[:, :nb], f, tri.copy(), V,
-            gate_p, t, weigh)
+        rows, ok, nis, info = _tracks_information(step, tg.steps[sel, :nb], tg.z[sel, :nb],
+                                                  mask[:, :nb], f, tri.copy())
+        gate_p = step.model.gate_p
         ln = mask.sum(axis=1)
         if retry:
             c["rejected_gate"] -= int(ln[ok].sum())
@@ -559,10 +598,7 @@ def _halves(failed):
 def _run(ds, config, window, progress, T0) -> SlamResult:
     twists, tau = check_motion(ds.twists, ds.tau)
     Ws = step_noises(ds, config, tau)
-    V = config.sigma_px**2 * np.eye(4)
-    gate_p = None if config.gate is None else float(stats.chi2.cdf(config.gate, 4))
-    weigh = weight_function(config, d=3)  # a compressed stereo sighting has 3 rows
-    gross = float(config_nis_distribution(config, d=3).ppf(1.0 - SIGHTING_ALPHA))
+    model = _Model(ds, config)
     if T0 is None:
         T0 = ds.gt_poses[0] if ds.gt_poses is not None else np.eye(4)
     win = _Window(T0, config.prior_std)
@@ -588,23 +624,20 @@ def _run(ds, config, window, progress, T0) -> SlamResult:
         book.parts, book.m = [], 0  # the whitened rows of the step's tracks, and their number
         group = _tracks_to_use(tracks, prev, ids, oldest, last=t == T - 1, counts=counts)
         if group:
-            tg = _TrackGroup(group)
-            f_g, ok_g, mask = _triangulate_robustly(ds, win, tg.steps, tg.z, tg.mask, config,
-                                                    weigh, gross)
+            tg, step = _TrackGroup(group), _Step(win, model, t)
+            f_g, ok_g, mask = _triangulate_robustly(step, tg.steps, tg.z, tg.mask)
             bad = tg.mask & ~mask  # gross errors, dropped
             counts["rejected_gate"] += int(bad.sum())
             book.status[tg.rows[bad]] = GATED
-            test = (win, ds, tg, V, gate_p, t, weigh)
             failed = []
             for sel in tg.buckets():  # 2-4, 5-16, 17-64 sightings, each padded to its longest
-                failed += book.use(*test, sel, mask[sel], f_g[sel], ok_g[sel], retry=False)
+                failed += book.use(step, tg, sel, mask[sel], f_g[sel], ok_g[sel], retry=False)
             for _ in range(SPLIT_ROUNDS):  # a track that fails, tested again in halves
                 sel, m_h = _halves(failed)
                 if not len(sel):
                     break
-                f_h, ok_h, m_h = _triangulate_robustly(ds, win, tg.steps[sel], tg.z[sel], m_h,
-                                                       config, weigh, gross)
-                failed = book.use(*test, sel, m_h, f_h, ok_h, retry=True)
+                f_h, ok_h, m_h = _triangulate_robustly(step, tg.steps[sel], tg.z[sel], m_h)
+                failed = book.use(step, tg, sel, m_h, f_h, ok_h, retry=True)
         if book.parts:
             N = win.Sigma.shape[0]
             if _rows_form_is_cheaper(book.m, N):
