@@ -241,9 +241,9 @@ class _Window:
 class _Model:
     """What every step's tracks are tested with: the camera (``K_s``, ``cam_T_imu``,
     ``imu_T_cam``, ``K``, ``b``, read from the Dataset once) and the pixel model of a
-    ``SlamConfig``: ``V = σ_px² I₄``, the gate's χ²₄ probability ``gate_p`` (None: no gate),
-    the robust weights ``weigh`` (None: Gaussian) and the gross-error threshold ``gross`` of
-    one compressed sighting's NIS."""
+    ``SlamConfig``: ``V = σ_px² I₄`` and ``Vd`` (3,) its compressed stereo rows' noise, the
+    gate's χ²₄ probability ``gate_p`` (None: no gate), the robust weights ``weigh`` (None:
+    Gaussian) and the gross-error threshold ``gross`` of one compressed sighting's NIS."""
 
     def __init__(self, ds, config: SlamConfig):
         self.K_s, self.K, self.b = np.asarray(ds.K_s), np.asarray(ds.K), float(ds.b)
@@ -251,6 +251,7 @@ class _Model:
         self.imu_T_cam = inv_se3(self.cam_T_imu)
         self.config = config
         self.V = config.sigma_px**2 * np.eye(4)
+        self.Vd = stereo_noise(self.V)
         self.gate_p = None if config.gate is None else float(stats.chi2.cdf(config.gate, 4))
         self.weigh = weight_function(config, d=3)  # a compressed stereo sighting has 3 rows
         self.gross = float(config_nis_distribution(config, d=3).ppf(1.0 - SIGHTING_ALPHA))
@@ -290,7 +291,7 @@ def _tracks_information(step: _Step, steps, z, mask, f, ok):
     ``L Lᵀ = I + M``. A padded sighting enters as zero rows of H_f, H_x and r, which add
     nothing to any of these."""
     win, model = step.win, step.model
-    V, gate_p, weigh = model.V, model.gate_p, model.weigh
+    gate_p, weigh = model.gate_p, model.weigh
     g0, n = steps.shape
     out_nis, out_info = np.full(g0, np.inf), np.zeros((g0, 3, 3))
     if not ok.any():
@@ -301,7 +302,7 @@ def _tracks_information(step: _Step, steps, z, mask, f, ok):
     g = len(tri)
     zp, Hf, _ = point_pixels(model.K_s, step.C[slot], f)  # compressed to 3 rows (V = σ²I)
     Hf, r = stereo_rows(Hf.reshape(g * n, 4, 3)), stereo_rows((z - zp).reshape(g * n, 4))
-    w = (1.0 / np.sqrt(stereo_noise(V))) * mask.reshape(-1, 1)  # whiten; padding: 0
+    w = (1.0 / np.sqrt(model.Vd)) * mask.reshape(-1, 1)  # whiten; padding: 0
     if weigh is not None:  # a robust model: sighting i has the noise V / wᵢ
         w = w * np.sqrt(weigh(np.sum((r * w) ** 2, axis=1)))[:, None]
     Hf = (Hf * w[..., None]).reshape(g, n, 3, 3)
@@ -480,10 +481,9 @@ def _triangulate_robustly(step: _Step, steps, z, mask):
     kw = dict(min_depth=m.config.limits.min_depth, weigh=m.weigh, sigma_px=m.config.sigma_px,
               imu_T_cam=m.imu_T_cam)
     f, ok, zp = _triangulate(m.K_s, m.cam_T_imu, m.K, m.b, poses, z, mask, C=C, **kw)
-    Vd = stereo_noise(m.V)
     todo = np.flatnonzero(ok)
     for _ in range(GROSS_ROUNDS):  # the sighting farthest from its point, if a gross error
-        e = stereo_rows((z[todo] - zp[todo]).reshape(-1, 4)) ** 2 / Vd  # its NIS is at most
+        e = stereo_rows((z[todo] - zp[todo]).reshape(-1, 4)) ** 2 / m.Vd  # its NIS is at most
         plain = np.where(mask[todo], e.sum(axis=1).reshape(mask[todo].shape), -np.inf)  # this
         worst = np.argmax(plain, axis=1)
         cand = plain[np.arange(len(todo)), worst] > m.gross
