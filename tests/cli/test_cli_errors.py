@@ -191,6 +191,7 @@ DEGENERATE = {
 }
 
 
+@pytest.mark.filterwarnings("error::RuntimeWarning")  # the one line only, no numpy warning
 @pytest.mark.parametrize("case", list(DEGENERATE))
 def test_nothing_to_triangulate_is_exit_2_saying_why(tmp_path, small_ds, earlier, case):
     change, why = DEGENERATE[case]

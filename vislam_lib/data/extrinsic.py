@@ -101,7 +101,7 @@ def frame_to_frame_errors(ds: Dataset, imu_T_cam, limits: TriangulationLimits = 
     full = inv_se3(E) @ A  # camera(t) -> camera(t+1)
     G = full[steps]
     q = np.einsum("nij,nj->ni", G[:, :3, :3], p_cam) + G[:, :3, 3]
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):  # inf, marked below
         z_pred = pixels(ds.K_s, q)
         err = np.linalg.norm(z_pred - ds.obs_z[j], axis=1)
     err[~np.isfinite(err) | (q[:, 2] <= 0)] = np.inf
