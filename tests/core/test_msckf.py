@@ -22,9 +22,11 @@ from vislam_lib.core.slam.msckf import (
     _halves,
     _information,
     _Model,
+    _rows_form_is_cheaper,
     _schur_information,
     _stacked_rows,
     _Step,
+    _support,
     _tracks_information,
     _triangulate_robustly,
     _update,
@@ -92,33 +94,48 @@ def test_triangulation_recovers_the_point():
     assert not triangulate_tracks(K_S, CAM_T_IMU, K, B, poses[None], behind[None])[1][0]
 
 
+def _window_along(poses, rng, q: float, twist: float = 0.0):
+    """A window whose clones are ``poses`` (c, 4, 4) each perturbed by 0.01, propagated with
+    the noise q I between them (and a random twist of size ``twist``, when nonzero)."""
+    win = _Window(poses[0], 0.01)
+    for t in range(len(poses)):
+        win.mu = poses[t] @ exp_se3(0.01 * rng.standard_normal(6))
+        win.propagate(twist * rng.standard_normal(6) if twist else np.zeros(6), 0.1,
+                      q * np.eye(6))
+        win.clone(t)
+    return win
+
+
+def _camera_step(win, config: SlamConfig | None = None):
+    """A step at ``win`` with this file's camera and ``config`` (by default σ_px 1, so V = I,
+    and no gate)."""
+    class Data:
+        K_s, cam_T_imu = K_S, CAM_T_IMU
+    Data.K, Data.b = K, B
+    return _Step(win, _Model(Data, config or SlamConfig(sigma_px=1.0, gate=None)), t=0)
+
+
 def test_null_space_update_equals_point_in_state_with_flat_prior():
     """Yang et al. 2017: the projected update is the textbook EKF update with the point
     appended under a flat prior (here 1e10 m²), then marginalized."""
     rng = np.random.default_rng(2)
     n = 5
     poses, f = _drive(n, rng)
-    win = _Window(poses[0], 0.01)
-    for t in range(n):
-        win.mu = poses[t] @ exp_se3(0.01 * rng.standard_normal(6))
-        win.propagate(np.zeros(6), 0.1, 1e-4 * np.eye(6))
-        win.clone(t)
+    win = _window_along(poses, rng, 1e-4)
     z = track_jacobians(K_S, CAM_T_IMU, poses, f)[0] + rng.standard_normal((n, 4))
     z[:, 3] = z[:, 1]
-
-    class Data:
-        K_s, cam_T_imu = K_S, CAM_T_IMU
-    Data.K, Data.b = K, B
     mask = np.ones((1, n), dtype=bool)
     fhat, tri = triangulate_tracks(K_S, CAM_T_IMU, K, B, win.clones[None], z[None], mask)
-    step = _Step(win, _Model(Data, SlamConfig(sigma_px=1.0, gate=None)), t=0)  # V = I
+    step = _camera_step(win)  # V = I
     rows, ok, nis, _ = _tracks_information(step, np.arange(n)[None], z[None], mask, fhat,
                                            tri.copy())
     assert ok[0]
     N = win.Sigma.shape[0]
-    Lam, eta = _information([_schur_information(*rows)], N)
-    G, rt = _stacked_rows([rows], N)  # the Kalman form's rows carry the same information
-    assert G.shape == (3 * n, N) and np.allclose(G.T @ G, Lam, atol=1e-9 * np.abs(Lam).max())
+    s = _support([rows])  # every clone's columns; the current pose's 6 carry nothing
+    assert np.array_equal(s, np.arange(6, N))
+    Lam, eta = _information([_schur_information(*rows)], s)
+    G, rt = _stacked_rows([rows], s)  # the Kalman form's rows carry the same information
+    assert G.shape == (3 * n, N - 6) and np.allclose(G.T @ G, Lam, atol=1e-9 * np.abs(Lam).max())
     assert np.allclose(G.T @ rt, eta, atol=1e-9 * np.abs(eta).max())
     # padded with 3 absent sightings (naming clone 0): the same Hᵀ H, Hᵀ r and NIS
     zpad, mpad = np.r_[z, np.zeros((3, 4))][None], np.r_[mask[0], False, False, False][None]
@@ -127,9 +144,10 @@ def test_null_space_update_equals_point_in_state_with_flat_prior():
     rowsp, okp, nisp, _ = _tracks_information(
         step, np.r_[np.arange(n), 0, 0, 0][None], zpad, mpad, fp_, trip.copy())
     assert okp[0] and np.allclose(fp_, fhat) and np.isclose(nisp[0], nis[0])
-    Lamp, etap = _information([_schur_information(*rowsp)], N)
+    assert np.array_equal(_support([rowsp]), s)
+    Lamp, etap = _information([_schur_information(*rowsp)], s)
     assert np.allclose(Lamp, Lam, atol=1e-9) and np.allclose(etap, eta, atol=1e-9)
-    Gp, rtp = _stacked_rows([rowsp], N)
+    Gp, rtp = _stacked_rows([rowsp], s)
     assert np.allclose(Gp, G, atol=1e-12) and np.allclose(rtp, rt, atol=1e-12)
     S0, mu0, clones0 = win.Sigma.copy(), win.mu.copy(), win.clones.copy()
     # textbook: x = [ξ, δf], whitened full rows (uL, uR, v̄ with v̄'s variance 1/2)
@@ -142,8 +160,9 @@ def test_null_space_update_equals_point_in_state_with_flat_prior():
     ra = np.concatenate([P @ (z[c] - zp[c]) for c in range(n)])
     # the Schur-complement information and the NIS are those of the null-space rows Q₂ᵀ
     H2, r2 = project_out_feature(Ha[:, :N], Ha[:, N:], ra)
-    assert np.allclose(Lam, H2.T @ H2, atol=1e-8 * np.abs(Lam).max())
-    assert np.allclose(eta, H2.T @ r2, atol=1e-8 * np.abs(eta).max())
+    assert np.allclose(H2[:, :6], 0)  # the current pose is seen by no clone's row
+    assert np.allclose(Lam, H2[:, s].T @ H2[:, s], atol=1e-8 * np.abs(Lam).max())
+    assert np.allclose(eta, H2[:, s].T @ r2, atol=1e-8 * np.abs(eta).max())
     nis_q2 = r2 @ np.linalg.solve(H2 @ S0 @ H2.T + np.eye(3 * n - 3), r2) / (3 * n - 3)
     assert np.isclose(nis[0], nis_q2, rtol=1e-8)
     Sa = np.zeros((N + 3, N + 3))
@@ -151,12 +170,66 @@ def test_null_space_update_equals_point_in_state_with_flat_prior():
     Kg = np.linalg.solve(Ha @ Sa @ Ha.T + np.eye(3 * n), Ha @ Sa).T
     delta = Kg @ ra
     Sa_post = Sa - Kg @ Ha @ Sa
-    for form in (lambda w: _update(w, Lam, eta, 0), lambda w: _update_rows(w, G, rt, 0)):
+    for form in (lambda w: _update(w, Lam, eta, s, 0), lambda w: _update_rows(w, G, rt, s, 0)):
         win.Sigma, win.mu, win.clones = S0.copy(), mu0.copy(), clones0.copy()
         form(win)  # the information form and the Kalman form: the same textbook update
         assert np.allclose(win.Sigma, Sa_post[:N, :N], rtol=1e-5, atol=1e-7 * np.abs(S0).max())
         assert np.allclose(win.mu, exp_se3(delta[:6]) @ mu0, atol=1e-7)
         assert np.allclose(win.clones, exp_se3(delta[6:N].reshape(-1, 6)) @ clones0, atol=1e-7)
+
+
+@pytest.mark.parametrize("seen", [[[1, 2, 4], [0, 2, 3]], [[1, 2, 4], [2, 4, 5]]],
+                         ids=["one run of clones", "a gap at clone 3"])
+def test_update_over_part_of_the_window_equals_the_textbook_update(seen):
+    """Two tracks seen by 3 of 6 clones each: both update forms, restricted to the columns the
+    tracks touch (one run, or with a gap), are the Kalman update with the full null-space
+    rows."""
+    rng = np.random.default_rng(4)
+    n = 6
+    poses, _ = _drive(n, rng)
+    win = _window_along(poses, rng, 1e-3, twist=0.1)
+    seen = np.array(seen)
+    pts = np.array([[n + 14.0, 2.0, 1.0], [n + 20.0, -3.0, 0.5]])
+    z = np.stack([track_jacobians(K_S, CAM_T_IMU, poses[c], f)[0]
+                  for c, f in zip(seen, pts, strict=True)])
+    z = z + rng.standard_normal(z.shape)
+    z[..., 3] = z[..., 1]
+    mask = np.ones(seen.shape, dtype=bool)
+    fhat, tri = triangulate_tracks(K_S, CAM_T_IMU, K, B, win.clones[seen], z, mask)
+    step = _camera_step(win)
+    rows, ok, _, _ = _tracks_information(step, seen, z, mask, fhat, tri.copy())
+    assert ok.all()
+    S0, mu0, clones0 = win.Sigma.copy(), win.mu.copy(), win.clones.copy()
+    N = len(S0)
+    s = _support([rows])  # the seen clones' columns; never the current pose's
+    assert np.array_equal(s, (6 + 6 * np.unique(seen)[:, None] + np.arange(6)).ravel())
+    # textbook: each track's whitened full rows over all N columns, its point projected out
+    P = np.array([[1, 0, 0, 0], [0, 0, 1, 0], [0, 0.5, 0, 0.5]]) * np.array([[1], [1], [2**0.5]])
+    H, r = [], []
+    for c, f, zt in zip(seen, fhat, z, strict=True):
+        zp, Hp, Hf, _ = track_jacobians(K_S, CAM_T_IMU, win.clones[c], f)
+        Hx = np.zeros((9, N))
+        for i, ci in enumerate(c):
+            Hx[3 * i:3 * i + 3, 6 + 6 * ci:12 + 6 * ci] = P @ Hp[i]
+        rz = np.concatenate([P @ (a - b) for a, b in zip(zt, zp, strict=True)])
+        H2, r2 = project_out_feature(Hx, np.concatenate([P @ h for h in Hf]), rz)
+        H.append(H2)
+        r.append(r2)
+    H, r = np.concatenate(H), np.concatenate(r)
+    Kg = np.linalg.solve(H @ S0 @ H.T + np.eye(len(r)), H @ S0).T
+    S_post, delta = S0 - Kg @ H @ S0, Kg @ r
+    assert np.abs(S_post - S0).max() > 1e-3 * np.abs(S0).max()  # the update is not a no-op
+    Lam, eta = _information([_schur_information(*rows)], s)
+    G, rt = _stacked_rows([rows], s)
+    assert G.shape == (18, len(s))
+    for form in (lambda w: _update(w, Lam, eta, s, 0), lambda w: _update_rows(w, G, rt, s, 0)):
+        win.Sigma, win.mu, win.clones = S0.copy(), mu0.copy(), clones0.copy()
+        form(win)
+        assert np.allclose(win.Sigma, S_post, rtol=1e-7, atol=1e-10 * np.abs(S0).max())
+        assert np.allclose(win.mu, exp_se3(delta[:6]) @ mu0, atol=1e-9)
+        assert np.allclose(win.clones, exp_se3(delta[6:].reshape(-1, 6)) @ clones0, atol=1e-9)
+    # the flop model: few rows favour the Kalman form, many rows over a full window the other
+    assert _rows_form_is_cheaper(18, 30, 42) and not _rows_form_is_cheaper(900, 150, 162)
 
 
 def test_projection_removes_the_point_and_keeps_unit_noise():
@@ -238,11 +311,7 @@ def test_a_wrong_sighting_is_dropped_and_its_track_kept():
     z[:, 3] = z[:, 1]
     wrong = z.copy()
     wrong[5] = track_jacobians(K_S, CAM_T_IMU, poses[5:6], f + np.r_[0.0, 6.0, -2.0])[0][0]
-
-    class Data:
-        K_s, cam_T_imu = K_S, CAM_T_IMU
-    Data.K, Data.b = K, B
-    step = _Step(win, _Model(Data, SlamConfig(sigma_px=0.5)), t=0)
+    step = _camera_step(win, SlamConfig(sigma_px=0.5))
     assert np.isclose(step.model.gross, stats.chi2.ppf(1 - SIGHTING_ALPHA, 3))  # Gaussian
     steps, mask = np.arange(n)[None], np.ones((1, n), dtype=bool)
     fc, okc, mc = _triangulate_robustly(step, steps, z[None], mask)

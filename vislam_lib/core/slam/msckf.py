@@ -26,7 +26,8 @@ leaves two consistent tracks, and on the real 03 the gate's rejections had grown
 track's length. When the drive ends, every open track is used. Every observation row gets a
 status (``landmark_health.STATUS``: used, gated, or unused: a track of one sighting, or a
 point that does not triangulate). A step's update takes whichever form costs fewer flops: the
-information form (one N x N solve) or the Kalman form over its m rows (m < N).
+information form (one k x k solve, k the columns of Σ its tracks touch) or the Kalman form
+over its m rows.
 """
 
 from __future__ import annotations
@@ -376,44 +377,60 @@ def _schur_rows(Hp, Hf, r, A, mask, cols):
     return G.reshape(g, n, 3, 6 * n)[mask], rt[mask], cols[which]
 
 
-def _information(tracks, N: int):
-    """``(Λ (N, N), η (N,))``: the tracks' information summed into the window; ``tracks``
-    a list of ``(lam (g, 6n, 6n), eta (g, 6n), cols (g, 6n))``, each over the columns
-    ``cols`` of Σ (a padded sighting's rows and columns are zero, so summing duplicates is
-    exact)."""
-    idx = np.concatenate([(c[:, :, None] * N + c[:, None, :]).ravel() for _, _, c in tracks])
+def _support(parts) -> np.ndarray:
+    """(k,) the columns of Σ the kept tracks ``parts`` touch, sorted: their clones' (the
+    current pose's 6 and an unseen clone's never carry information)."""
+    return np.unique(np.concatenate([p[5].ravel() for p in parts]))
+
+
+def _index(s):
+    """The columns s (k,) (:func:`_support`) as a slice when they are one run, as tracks that
+    are contiguous in time make them (Σ's blocks are then views, not gathered copies)."""
+    return slice(int(s[0]), int(s[-1]) + 1) if s[-1] - s[0] + 1 == len(s) else s
+
+
+def _information(tracks, s):
+    """``(Λ (k, k), η (k,))``: the tracks' information summed over the columns s (k,) of Σ
+    (:func:`_support`); ``tracks`` a list of ``(lam (g, 6n, 6n), eta (g, 6n), cols (g, 6n))``,
+    each over the columns ``cols`` of Σ (a padded sighting's rows and columns are zero, so
+    summing duplicates is exact)."""
+    k = len(s)
+    pos = [np.searchsorted(s, c) for _, _, c in tracks]
+    idx = np.concatenate([(c[:, :, None] * k + c[:, None, :]).ravel() for c in pos])
     lam = np.concatenate([lm.ravel() for lm, _, _ in tracks])
-    Lam = np.bincount(idx, weights=lam, minlength=N * N).reshape(N, N)
-    eta = np.bincount(np.concatenate([c.ravel() for _, _, c in tracks]),
-                      weights=np.concatenate([e.ravel() for _, e, _ in tracks]), minlength=N)
+    Lam = np.bincount(idx, weights=lam, minlength=k * k).reshape(k, k)
+    eta = np.bincount(np.concatenate([c.ravel() for c in pos]),
+                      weights=np.concatenate([e.ravel() for _, e, _ in tracks]), minlength=k)
     return Lam, eta
 
 
-def _stacked_rows(parts, N: int):
-    """``(G (m, N), r̃ (m,))``: the rows of :func:`_schur_rows` of every part, over all N
-    columns of Σ (a padded sighting's columns are zero, so summing duplicates is exact)."""
+def _stacked_rows(parts, s):
+    """``(G (m, k), r̃ (m,))``: the rows of :func:`_schur_rows` of every part, over the
+    columns s (k,) of Σ (:func:`_support`; a padded sighting's columns are zero, so summing
+    duplicates is exact)."""
     rows = [_schur_rows(*p) for p in parts]
     k = sum(len(rt) for _, rt, _ in rows)
     r = np.concatenate([rt.ravel() for _, rt, _ in rows])
     rid = np.arange(3 * k).reshape(k, 3)
     idx, w, at = [], [], 0
     for G, rt, cols in rows:
-        idx.append((rid[at:at + len(rt), :, None] * N + cols[:, None, :]).ravel())
+        idx.append((rid[at:at + len(rt), :, None] * len(s)
+                    + np.searchsorted(s, cols)[:, None, :]).ravel())
         w.append(G.ravel())
         at += len(rt)
-    G = np.bincount(np.concatenate(idx), weights=np.concatenate(w), minlength=3 * k * N)
-    return G.reshape(3 * k, N), r
+    G = np.bincount(np.concatenate(idx), weights=np.concatenate(w), minlength=3 * k * len(s))
+    return G.reshape(3 * k, len(s)), r
 
 
-def _update_rows(win: _Window, G, r, t: int) -> None:
-    """The same EKF update in the Kalman form, for m whitened rows G (m, N), r (m,) fewer than
-    the window's N: ``S = G Σ Gᵀ + I = L Lᵀ``, ``W = L⁻¹ G Σ``, ``Σ⁺ = Σ - Wᵀ W``,
-    ``δ = Wᵀ L⁻¹ r`` (about ``3 m N² + 3 m² N`` flops against the ``4.7 N³`` of
-    :func:`_update`)."""
+def _update_rows(win: _Window, G, r, s, t: int) -> None:
+    """The same EKF update in the Kalman form, for m whitened rows G (m, k) over the columns
+    s (k,) of Σ, r (m,): ``S = G Σ_ss Gᵀ + I = L Lᵀ``, ``W = L⁻¹ G Σ_s:``, ``Σ⁺ = Σ - Wᵀ W``,
+    ``δ = Wᵀ L⁻¹ r``, N the window's size (flops: :func:`_rows_form_is_cheaper`)."""
     S = win.Sigma
-    U = G @ S
+    cs = _index(s)
+    U = G @ S[cs]  # G Σ_s: (m, N)
     try:
-        L = cholesky(U @ G.T + np.eye(len(r)), lower=True, check_finite=False)
+        L = cholesky(U[:, cs] @ G.T + np.eye(len(r)), lower=True, check_finite=False)
     except LinAlgError as err:
         raise FilterHealthError(f"step {t}: the innovation covariance of the window update "
                                 f"({len(r)}x{len(r)}) is not positive definite") from err
@@ -427,31 +444,46 @@ def _update_rows(win: _Window, G, r, t: int) -> None:
     win.retract(delta)
 
 
-def _rows_form_is_cheaper(m: int, N: int) -> bool:
-    """Whether :func:`_update_rows` with m rows costs fewer flops than :func:`_update`."""
-    return 3 * m * N * N + 3 * m * m * N + m**3 / 3 < 14 / 3 * N**3
+def _rows_form_is_cheaper(m: int, k: int, N: int) -> bool:
+    """Whether :func:`_update_rows` with m rows over k of the window's N columns costs fewer
+    flops than :func:`_update`."""
+    rows = 2 * m * k * N + 2 * m * m * k + m**3 / 3 + m * m * N + m * N * N
+    return rows < 8 / 3 * k**3 + 2 * k * k * N + 2 * (N - k) * k * (k + N)
 
 
-def _update(win: _Window, Lam, eta, t: int) -> None:
-    """The EKF update with whitened rows H, r given by ``Λ = Hᵀ H``, ``η = Hᵀ r``:
-    ``Σ⁺ = Σ - Σ Hᵀ (H Σ Hᵀ + I)⁻¹ H Σ = Σ (I + Λ Σ)⁻¹ = (I + Σ Λ)⁻¹ Σ`` (push-through:
-    ``Hᵀ (H Σ Hᵀ + I)⁻¹ = (I + Λ Σ)⁻¹ Hᵀ``) and ``δ = Σ Hᵀ (H Σ Hᵀ + I)⁻¹ r = Σ⁺ η``: one
-    N x N solve however many rows the step has, with no difference of near-equal matrices.
-    ``I + Σ Λ`` has eigenvalues >= 1."""
+def _update(win: _Window, Lam, eta, s, t: int) -> None:
+    """The EKF update with whitened rows H, r given by ``Λ = Hᵀ H``, ``η = Hᵀ r``, nonzero
+    only in the columns s (k,) of Σ (``Λ_ss`` (k, k), ``η_s`` (k,)):
+    ``Σ⁺ = Σ - Σ Hᵀ (H Σ Hᵀ + I)⁻¹ H Σ = (I + Σ Λ)⁻¹ Σ`` (push-through:
+    ``Hᵀ (H Σ Hᵀ + I)⁻¹ = (I + Λ Σ)⁻¹ Hᵀ``) and ``δ = Σ⁺ η``. ``I + Σ Λ`` has nonzero
+    columns beyond the identity only in s, so it is block triangular: the rows s of Σ⁺ solve
+    ``(I + Σ_ss Λ_ss) Σ⁺_s: = Σ_s:`` (one k x k factorization however many rows the step
+    has, no difference of near-equal matrices), and the other rows r are
+    ``Σ⁺_r: = Σ_r: - Σ_rs Λ_ss Σ⁺_s:`` (about ``8/3 k³ + 2 k² N + 2 (N - k) k (k + N)``
+    flops: ``14/3 N³`` when every column is seen). ``I + Σ_ss Λ_ss`` has eigenvalues >= 1."""
     S = win.Sigma
-    N = len(S)
+    N, k = len(S), len(s)
+    cs = _index(s)
+    if isinstance(cs, slice):
+        rest = [slice(0, cs.start), slice(cs.stop, N)]
+    else:
+        rest = [np.setdiff1d(np.arange(N), s, assume_unique=True)]
     with warnings.catch_warnings():  # an exact zero pivot is reported below, not warned of
         warnings.simplefilter("ignore", LinAlgWarning)
-        lu, piv = lu_factor(np.eye(N) + S @ Lam, check_finite=False)
+        lu, piv = lu_factor(np.eye(k) + S[cs][:, cs] @ Lam, check_finite=False)
     if not (np.abs(np.diagonal(lu)) > 0).all():  # NaN, or an exact zero pivot
-        raise FilterHealthError(f"step {t}: the window update's I + Σ Λ ({N}x{N}) is "
-                                "singular")
-    S = lu_solve((lu, piv), S, check_finite=False)
-    S = 0.5 * (S + S.T)
-    delta = S @ eta
-    if not (np.isfinite(delta).all() and np.isfinite(S).all()):
+        raise FilterHealthError(f"step {t}: the window update's I + Σ Λ ({k}x{k} of {N}x{N}) "
+                                "is singular")
+    top = lu_solve((lu, piv), S[cs], check_finite=False)  # Σ⁺_s: (k, N)
+    P = np.empty_like(S)
+    P[cs] = top
+    for r in rest:
+        P[r] = S[r] - (S[r][:, cs] @ Lam) @ top
+    P = 0.5 * (P + P.T)
+    delta = P[:, cs] @ eta
+    if not (np.isfinite(delta).all() and np.isfinite(P).all()):
         raise FilterHealthError(f"step {t}: the state correction is not finite")
-    win.Sigma = S
+    win.Sigma = P
     win.retract(delta)
 
 
@@ -639,11 +671,12 @@ def _run(ds, config, window, progress, T0) -> SlamResult:
                 f_h, ok_h, m_h = _triangulate_robustly(step, tg.steps[sel], tg.z[sel], m_h)
                 failed = book.use(step, tg, sel, m_h, f_h, ok_h, retry=True)
         if book.parts:
-            N = win.Sigma.shape[0]
-            if _rows_form_is_cheaper(book.m, N):
-                _update_rows(win, *_stacked_rows(book.parts, N), t)
+            s = _support(book.parts)
+            if _rows_form_is_cheaper(book.m, len(s), win.Sigma.shape[0]):
+                _update_rows(win, *_stacked_rows(book.parts, s), s, t)
             else:
-                _update(win, *_information([_schur_information(*p) for p in book.parts], N), t)
+                _update(win, *_information([_schur_information(*p) for p in book.parts], s),
+                        s, t)
             update_time[t] = time.perf_counter() - t0
         if oldest is not None:
             win.drop_oldest()
