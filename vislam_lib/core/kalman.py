@@ -52,6 +52,7 @@ __all__ = [
     "PlanarSlamResult",
     "planar_slam_step",
     "run_planar_slam",
+    "innovation_cholesky",
 ]
 
 
@@ -159,7 +160,9 @@ def kf_predict(x, P, F, Q):
     return x, P
 
 
-def _cholesky(S):
+def innovation_cholesky(S):
+    """The lower Cholesky factor L (..., m, m) of the innovation covariance S, or a
+    :class:`FilterHealthError` when S is not positive definite."""
     try:
         return np.linalg.cholesky(S)
     except np.linalg.LinAlgError as err:
@@ -183,7 +186,7 @@ def innovation_update(x, P, r, H, R):
     H = np.asarray(H, dtype=float)
     HP = H @ P
     S = HP @ np.swapaxes(H, -1, -2) + R
-    L = _cholesky(S)
+    L = innovation_cholesky(S)
     B = np.linalg.solve(L, HP)  # (..., m, n)
     y = np.linalg.solve(L, np.asarray(r, dtype=float)[..., None])[..., 0]  # (..., m)
     x = np.asarray(x, dtype=float) + np.einsum("...mn,...m->...n", B, y)

@@ -44,13 +44,18 @@ __all__ = [
     "right_jacobian_se3",
     "make_pose",
     "as_poses",
+    "as_batch",
+    "SMALL_ANGLE",
 ]
 
-_SMALL = 1e-2  # below this angle the series expansions are used (error < 1e-17)
+#: below this angle (rad) the series expansions are used (error < 1e-17)
+SMALL_ANGLE = 1e-2
 
 
 
-def _check(x, trailing: tuple, name: str) -> np.ndarray:
+def as_batch(x, trailing: tuple, name: str) -> np.ndarray:
+    """x as a float array of shape (..., *trailing), any leading axes; a
+    :class:`LieShapeError` naming the function ``name`` otherwise."""
     x = np.asarray(x, dtype=float)
     n = len(trailing)
     if x.ndim < n or x.shape[x.ndim - n:] != trailing:
@@ -62,23 +67,19 @@ def _check(x, trailing: tuple, name: str) -> np.ndarray:
 
 
 # ---------------------------------------------------------------- hat and vee
-def _skew(w: np.ndarray) -> np.ndarray:
-    W = np.zeros(w.shape[:-1] + (3, 3))
-    W[..., 0, 1], W[..., 0, 2] = -w[..., 2], w[..., 1]
-    W[..., 1, 0], W[..., 1, 2] = w[..., 2], -w[..., 0]
-    W[..., 2, 0], W[..., 2, 1] = -w[..., 1], w[..., 0]
-    return W
-
-
 def hat(x) -> np.ndarray:
     """Hat map. (..., 3) -> (..., 3, 3) skew matrix ``ω^``;
     (..., 6) twist ``[v; ω]`` -> (..., 4, 4) ``u^ = [[ω^, v], [0, 0]]``."""
     x = np.asarray(x, dtype=float)
     if x.ndim >= 1 and x.shape[-1] == 3:
-        return _skew(x)
+        W = np.zeros(x.shape[:-1] + (3, 3))
+        W[..., 0, 1], W[..., 0, 2] = -x[..., 2], x[..., 1]
+        W[..., 1, 0], W[..., 1, 2] = x[..., 2], -x[..., 0]
+        W[..., 2, 0], W[..., 2, 1] = -x[..., 1], x[..., 0]
+        return W
     if x.ndim >= 1 and x.shape[-1] == 6:
         U = np.zeros(x.shape[:-1] + (4, 4))
-        U[..., :3, :3] = _skew(x[..., 3:])
+        U[..., :3, :3] = hat(x[..., 3:])
         U[..., :3, 3] = x[..., :3]
         return U
     raise LieShapeError(f"hat: expected shape (..., 3) or (..., 6), got {x.shape}")
@@ -96,7 +97,7 @@ def vee(X) -> np.ndarray:
 
 def curly_hat(u) -> np.ndarray:
     """Curly hat (ad) of a twist: (..., 6) -> (..., 6, 6) ``[[ω^, v^], [0, ω^]]``."""
-    u = _check(u, (6,), "curly_hat")
+    u = as_batch(u, (6,), "curly_hat")
     A = np.zeros(u.shape[:-1] + (6, 6))
     w_hat = hat(u[..., 3:])
     A[..., :3, :3] = w_hat
@@ -112,7 +113,7 @@ def odot(p) -> np.ndarray:
     p = np.asarray(p, dtype=float)
     if p.ndim >= 1 and p.shape[-1] == 3:
         p = np.concatenate([p, np.ones(p.shape[:-1] + (1,))], axis=-1)
-    p = _check(p, (4,), "odot")
+    p = as_batch(p, (4,), "odot")
     O = np.zeros(p.shape[:-1] + (4, 6))
     O[..., :3, :3] = p[..., 3, None, None] * np.eye(3)
     O[..., :3, 3:] = -hat(p[..., :3])
@@ -125,14 +126,14 @@ def rodrigues_coefficients(theta: np.ndarray):
     if np.ndim(theta) == 0:  # one angle: plain floats are ~20x faster than the array path
         t = float(theta)
         t2 = t * t
-        if t < _SMALL:
+        if t < SMALL_ANGLE:
             return (1 - t2 / 6 + t2 * t2 / 120 - t2**3 / 5040,
                     0.5 - t2 / 24 + t2 * t2 / 720 - t2**3 / 40320,
                     1 / 6 - t2 / 120 + t2 * t2 / 5040 - t2**3 / 362880)
         h = math.sin(t / 2) / t
         return math.sin(t) / t, 2 * h * h, (t - math.sin(t)) / t**3
     t2 = theta * theta
-    small = theta < _SMALL
+    small = theta < SMALL_ANGLE
     ts = np.where(small, 1.0, theta)  # safe divisor
     A = np.where(small, 1 - t2 / 6 + t2 * t2 / 120 - t2**3 / 5040, np.sin(ts) / ts)
     half = np.sin(ts / 2) / ts
@@ -144,7 +145,7 @@ def rodrigues_coefficients(theta: np.ndarray):
 
 def exp_so3(w) -> np.ndarray:
     """Rodrigues: (..., 3) rotation vector -> (..., 3, 3) rotation matrix."""
-    w = _check(w, (3,), "exp_so3")
+    w = as_batch(w, (3,), "exp_so3")
     theta = np.linalg.norm(w, axis=-1)
     A, B, _ = rodrigues_coefficients(theta)
     W = hat(w)
@@ -156,7 +157,7 @@ def log_so3(R) -> np.ndarray:
 
     Uses ``θ = atan2(|vee(R - Rᵀ)|/2, (tr R - 1)/2)``, accurate at 0 and at π; near π
     the axis comes from the symmetric part ``(R + Rᵀ)/2 - cosθ I = (1 - cosθ) a aᵀ``."""
-    R = _check(R, (3, 3), "log_so3")
+    R = as_batch(R, (3, 3), "log_so3")
     s_vec = 0.5 * vee(R - np.swapaxes(R, -1, -2))  # sinθ · a
     s = np.linalg.norm(s_vec, axis=-1)
     c = np.clip(0.5 * (np.trace(R, axis1=-2, axis2=-1) - 1.0), -1.0, 1.0)
@@ -181,7 +182,7 @@ def log_so3(R) -> np.ndarray:
 def left_jacobian_so3(w) -> np.ndarray:
     """Left Jacobian of SO(3): (..., 3) -> (..., 3, 3), ``J = I + B ω^ + C ω^²``,
     so that ``exp((w + dw)^) ≈ exp((J dw)^) exp(w^)``."""
-    w = _check(w, (3,), "left_jacobian_so3")
+    w = as_batch(w, (3,), "left_jacobian_so3")
     theta = np.linalg.norm(w, axis=-1)
     _, B, C = rodrigues_coefficients(theta)
     W = hat(w)
@@ -190,9 +191,9 @@ def left_jacobian_so3(w) -> np.ndarray:
 
 def inv_left_jacobian_so3(w) -> np.ndarray:
     """Inverse of ``left_jacobian_so3``: ``I - ω^/2 + (1/θ² - cot(θ/2)/(2θ)) ω^²``."""
-    w = _check(w, (3,), "inv_left_jacobian_so3")
+    w = as_batch(w, (3,), "inv_left_jacobian_so3")
     theta = np.linalg.norm(w, axis=-1)
-    small = theta < _SMALL
+    small = theta < SMALL_ANGLE
     ts = np.where(small, 1.0, theta)
     t2 = theta * theta
     D = np.where(small, 1 / 12 + t2 / 720 + t2 * t2 / 30240,
@@ -204,15 +205,15 @@ def inv_left_jacobian_so3(w) -> np.ndarray:
 def right_jacobian_so3(w) -> np.ndarray:
     """Right Jacobian of SO(3): (..., 3) -> (..., 3, 3), ``J_r(w) = J_l(-w) = J_l(w)ᵀ``,
     so that ``exp((w + dw)^) ≈ exp(w^) exp((J_r dw)^)``."""
-    w = _check(w, (3,), "right_jacobian_so3")
+    w = as_batch(w, (3,), "right_jacobian_so3")
     return left_jacobian_so3(-w)
 
 
 # ---------------------------------------------------------------- SE(3)
 def make_pose(R, p) -> np.ndarray:
     """Stack (..., 3, 3) rotations and (..., 3) translations into (..., 4, 4) poses."""
-    R = _check(R, (3, 3), "make_pose")
-    p = _check(p, (3,), "make_pose")
+    R = as_batch(R, (3, 3), "make_pose")
+    p = as_batch(p, (3,), "make_pose")
     shape = np.broadcast_shapes(R.shape[:-2], p.shape[:-1])
     T = np.zeros(shape + (4, 4))
     T[..., :3, :3] = R
@@ -223,7 +224,7 @@ def make_pose(R, p) -> np.ndarray:
 
 def exp_se3(xi) -> np.ndarray:
     """(..., 6) twist ``[ρ; φ]`` -> (..., 4, 4) pose ``[[exp(φ^), J_l(φ) ρ], [0, 1]]``."""
-    xi = _check(xi, (6,), "exp_se3")
+    xi = as_batch(xi, (6,), "exp_se3")
     if xi.ndim == 1:  # one twist (the filters' hot path): no batch machinery
         w = xi[3:]
         A, B, C = rodrigues_coefficients(math.sqrt(w @ w))
@@ -247,7 +248,7 @@ def exp_se3(xi) -> np.ndarray:
 
 def log_se3(T) -> np.ndarray:
     """(..., 4, 4) pose -> (..., 6) twist ``[J_l(φ)⁻¹ p; φ]``, ``φ = log(R)``."""
-    T = _check(T, (4, 4), "log_se3")
+    T = as_batch(T, (4, 4), "log_se3")
     phi = log_so3(T[..., :3, :3])
     rho = np.einsum("...ij,...j->...i", inv_left_jacobian_so3(phi), T[..., :3, 3])
     return np.concatenate([rho, phi], axis=-1)
@@ -255,7 +256,7 @@ def log_se3(T) -> np.ndarray:
 
 def inv_se3(T) -> np.ndarray:
     """Closed-form inverse of (..., 4, 4) poses: ``[[Rᵀ, -Rᵀ p], [0, 1]]``."""
-    T = _check(T, (4, 4), "inv_se3")
+    T = as_batch(T, (4, 4), "inv_se3")
     Rt = np.swapaxes(T[..., :3, :3], -1, -2)
     return make_pose(Rt, -np.einsum("...ij,...j->...i", Rt, T[..., :3, 3]))
 
@@ -263,7 +264,7 @@ def inv_se3(T) -> np.ndarray:
 def adjoint(T) -> np.ndarray:
     """Adjoint of (..., 4, 4) poses: (..., 6, 6) ``[[R, p^ R], [0, R]]`` for ``[v; ω]``,
     so that ``Ad(T) ξ = (T ξ^ T⁻¹)^∨``. Note ``exp(-τ u⋏) = Ad(exp(-τ u^))``."""
-    T = _check(T, (4, 4), "adjoint")
+    T = as_batch(T, (4, 4), "adjoint")
     R = T[..., :3, :3]
     A = np.zeros(T.shape[:-2] + (6, 6))
     A[..., :3, :3] = R
@@ -275,7 +276,7 @@ def adjoint(T) -> np.ndarray:
 def left_jacobian_se3(xi) -> np.ndarray:
     """Left Jacobian of SE(3): (..., 6) -> (..., 6, 6) ``[[J, Q], [0, J]]`` (Barfoot),
     so that ``exp((ξ + dξ)^) ≈ exp((J dξ)^) exp(ξ^)``."""
-    xi = _check(xi, (6,), "left_jacobian_se3")
+    xi = as_batch(xi, (6,), "left_jacobian_se3")
     rho, phi = xi[..., :3], xi[..., 3:]
     theta = np.linalg.norm(phi, axis=-1)
     # c2 and c3 cancel badly for small θ: use their series below 0.1 (error < 1e-14)
@@ -307,7 +308,7 @@ def left_jacobian_se3(xi) -> np.ndarray:
 def right_jacobian_se3(xi) -> np.ndarray:
     """Right Jacobian of SE(3): (..., 6) -> (..., 6, 6), ``J_r(ξ) = J_l(-ξ)``,
     so that ``exp((ξ + dξ)^) ≈ exp(ξ^) exp((J_r dξ)^)``."""
-    xi = _check(xi, (6,), "right_jacobian_se3")
+    xi = as_batch(xi, (6,), "right_jacobian_se3")
     return left_jacobian_se3(-xi)
 
 

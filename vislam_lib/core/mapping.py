@@ -27,6 +27,7 @@ __all__ = [
     "map_landmarks",
     "dense_update",
     "map_landmarks_dense",
+    "checked_poses",
 ]
 
 
@@ -122,7 +123,7 @@ def update_landmarks(m, P, z, pose, K_s, cam_T_imu, V, gate: float | None = GATE
     return m_new, P_new, ok, nis, in_front
 
 
-def _validate(ds, poses):
+def checked_poses(ds, poses):
     """The known poses, one per step of ``ds``, checked by :func:`~vislam_lib.core.lie.as_poses`."""
     try:
         return as_poses(poses, "map_landmarks: poses", n=ds.n_steps, rot_tol=None)
@@ -139,7 +140,7 @@ def map_landmarks(ds, poses, sigma_px: float = 1.0, gate: float | None = GATE_CH
     V = ``sigma_px² I₄``. ``record``: a callable that gets a :class:`MapStep` after each
     step with observations (what became of each, the state of the landmarks seen), e.g.
     to keep the map's history; it changes nothing of the result."""
-    poses = _validate(ds, poses)
+    poses = checked_poses(ds, poses)
     V = sigma_px**2 * np.eye(4)
     min_depth = (limits or TriangulationLimits()).min_depth
     M = ds.n_landmarks
@@ -209,7 +210,7 @@ def dense_update(mu, Sigma, ids, z, pose, K_s, cam_T_imu, V):
 def map_landmarks_dense(ds, poses, sigma_px: float = 1.0,
                         limits: TriangulationLimits | None = None):
     """``map_landmarks`` with the dense update and no gating: (means (M, 3), Sigma (3M, 3M))."""
-    poses = _validate(ds, poses)
+    poses = checked_poses(ds, poses)
     V = sigma_px**2 * np.eye(4)
     M = ds.n_landmarks
     mu = np.zeros(3 * M)

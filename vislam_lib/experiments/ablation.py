@@ -42,6 +42,7 @@ from .diagnose import MotionModel
 __all__ = ["REPORT", "stand_still_repeats", "save_older_year",
            "bias_truth", "AblationStep", "AblationRow", "ablation_steps", "run_row",
            "fit_pixel_model", "FIT_ROUNDS",
+           "single_fixes",
            "ablation", "table"]
 
 REPORT = SlamConfig(sigma_px=2.0, sigma_v=0.1, sigma_w=0.01)
@@ -110,7 +111,7 @@ class AblationStep:
     config: SlamConfig
 
 
-def _one_fix(corr: Corrections) -> list[tuple[str, Corrections]]:
+def single_fixes(corr: Corrections) -> list[tuple[str, Corrections]]:
     """Each significant fix of ``corr`` alone, as its own Corrections."""
     out, m, base = [], corr.model, MotionModel()
     timing = {k: getattr(m, k) for k in ("sample_shift", "time_offset")
@@ -143,7 +144,7 @@ def ablation_steps(diagnosis, base: SlamConfig = REPORT, student_t=None,
     base = replace(base, **overrides)
     none = Corrections()
     rows = [AblationStep("raw data, report's filter", none, base)]
-    rows += [AblationStep(f"only: {what}", c, base) for what, c in _one_fix(corr)]
+    rows += [AblationStep(f"only: {what}", c, base) for what, c in single_fixes(corr)]
     rows.append(AblationStep("all data fixes", corr, base))
     noise = replace(base, sigma_px=measured.sigma_px, sigma_v=measured.sigma_v,
                     sigma_w=measured.sigma_w)

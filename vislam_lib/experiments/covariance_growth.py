@@ -27,7 +27,7 @@ import numpy as np
 from ..core.errors import InputError
 from ..core.predict import dead_reckoning, motion_noise
 
-__all__ = ["GrowthCurves", "straight_drive_std", "knee_time", "loglog_slope"]
+__all__ = ["GrowthCurves", "straight_drive_std", "knee_time", "loglog_slope", "positive"]
 
 
 class GrowthCurves(NamedTuple):
@@ -44,7 +44,9 @@ class GrowthCurves(NamedTuple):
     tau: float
 
 
-def _positive(name: str, value, allow_zero: bool = False) -> float:
+def positive(name: str, value, allow_zero: bool = False) -> float:
+    """``value`` as a finite float > 0 (>= 0 with ``allow_zero``), or an InputError naming
+    ``name``."""
     x = float(value)
     if not np.isfinite(x) or x < 0 or (x == 0 and not allow_zero):
         raise InputError(f"expected {name} {'>= 0' if allow_zero else '> 0'}, got {value!r}")
@@ -58,10 +60,10 @@ def straight_drive_std(speed: float, sigma_v: float, sigma_w: float, horizon: fl
     velocity sample (``W = motion_noise(σ_v, σ_ω, τ)``, ``Σ0 = 0``).
 
     Returns the :class:`GrowthCurves` of the steps after the first (``t = τ, 2τ, ...``)."""
-    speed = _positive("a speed", speed, allow_zero=True)
-    sigma_v, sigma_w = _positive("sigma_v", sigma_v), _positive("sigma_w", sigma_w)
-    tau = _positive("a time step tau", tau)
-    horizon = _positive("a horizon", horizon)
+    speed = positive("a speed", speed, allow_zero=True)
+    sigma_v, sigma_w = positive("sigma_v", sigma_v), positive("sigma_w", sigma_w)
+    tau = positive("a time step tau", tau)
+    horizon = positive("a horizon", horizon)
     n = int(round(horizon / tau))
     if n < 10:
         raise InputError(f"expected a horizon of at least 10 steps of tau = {tau:g} s, "
@@ -84,7 +86,7 @@ def knee_time(speed: float, sigma_v: float, sigma_w: float) -> float:
     10.4
     """
     speed = abs(float(speed))
-    sigma_v, sigma_w = _positive("sigma_v", sigma_v), _positive("sigma_w", sigma_w)
+    sigma_v, sigma_w = positive("sigma_v", sigma_v), positive("sigma_w", sigma_w)
     return np.inf if speed == 0 else float(np.sqrt(3.0) * sigma_v / (speed * sigma_w))
 
 

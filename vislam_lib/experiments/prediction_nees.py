@@ -28,10 +28,12 @@ from ..core.metrics import nees
 from ..core.predict import dead_reckoning, motion_noise
 from ..data.sim import DEFAULT_SIGMA_V, DEFAULT_SIGMA_W, simulate
 
-__all__ = ["prediction_nees_run", "DeadReckoning", "coarse_dead_reckoning", "position_error"]
+__all__ = ["prediction_nees_run", "DeadReckoning", "coarse_dead_reckoning", "position_error",
+           "as_w_scales"]
 
 
-def _scales(w_scales) -> np.ndarray:
+def as_w_scales(w_scales) -> np.ndarray:
+    """(S,) the scales of W to try, each finite and > 0, or an InputError."""
     s = np.atleast_1d(np.asarray(w_scales, dtype=float))
     if s.ndim != 1 or s.size == 0 or not np.all(np.isfinite(s) & (s > 0)):
         raise InputError(f"expected one or more finite W scales > 0, got {w_scales!r}")
@@ -50,7 +52,7 @@ def prediction_nees_run(seed: int, w_scales=(1.0,), n_steps: int = 250,
     given (a constant W, as the report uses). Row s, column t-1 is
     ``e_tᵀ Σ_t⁻¹ e_t`` with ``e_t = log(μ_t⁻¹ T_t)``, for the steps t = 1 .. n_steps-1
     (step 0 is exact and has no NEES)."""
-    scales = _scales(w_scales)
+    scales = as_w_scales(w_scales)
     if int(n_steps) < 2:
         raise InputError(f"prediction_nees_run: expected n_steps >= 2, got {n_steps}")
     ds = simulate(scenario, n_steps=int(n_steps), seed=int(seed), sigma_v=sigma_v,

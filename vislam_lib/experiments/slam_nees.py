@@ -51,6 +51,9 @@ __all__ = [
     "slam_nees_run",
     "compare_nees_run",
     "lesson_slam_run",
+    "slam_run",
+    "dead_reckoning_run",
+    "RPE_DELTA",
 ]
 
 #: bin edges (25 bins) of the NIS histograms: 0 .. the χ²₄ 95 % gate (accepted residuals only)
@@ -59,7 +62,8 @@ NIS_BINS = np.linspace(0.0, GATE_CHI2_4, 26)
 #: the prior std (m, rad) of the initial pose in every run: SlamConfig's default
 DEFAULT_PRIOR_STD = SlamConfig().prior_std
 
-_RPE_DELTA = 10  # frames
+#: the gap (frames) of the runs' RPE
+RPE_DELTA = 10
 
 
 def simulate_drive(seed: int, n_steps: int = 150, sigma_px: float = 1.0,
@@ -105,19 +109,22 @@ def pose_consistency(poses, covs, gt) -> dict:
         "yaw_err": phi_world[:, 2],
         "yaw_std": np.sqrt(S_rot_world[:, 2, 2]),
         "ate": ate(poses, gt).rmse,
-        "rpe": rpe(poses, gt, delta=min(_RPE_DELTA, len(gt) - 1)).trans.rmse,
+        "rpe": rpe(poses, gt, delta=min(RPE_DELTA, len(gt) - 1)).trans.rmse,
         "path_length": float(np.sum(np.linalg.norm(np.diff(gt[:, :3, 3], axis=0), axis=1))),
     }
 
 
-def _dead_reckoning(ds: Dataset, T0, prior_std: float):
+def dead_reckoning_run(ds: Dataset, T0, prior_std: float):
+    """Dead reckoning of ``ds`` from T0 with the prior std ``prior_std``: (poses, covs)."""
     sv, sw = default_noise(ds)
     return dead_reckoning(ds.twists, ds.tau, W=motion_noise(sv, sw, ds.tau), T0=T0,
                           Sigma0=prior_std**2 * np.eye(6))
 
 
-def _slam(ds: Dataset, T0, invariant: bool, prior_std: float, sigma_px: float,
-          second_order: bool = False, msckf: bool = False) -> dict:
+def slam_run(ds: Dataset, T0, invariant: bool, prior_std: float, sigma_px: float,
+             second_order: bool = False, msckf: bool = False) -> dict:
+    """One filter run on ``ds`` from T0 (the joint EKF, ``invariant`` or not, or the MSCKF):
+    its :func:`pose_consistency` figures, NIS histogram and mean and the gate's acceptance."""
     cfg = SlamConfig(sigma_px=sigma_px, prior_std=prior_std, invariant=invariant,
                      second_order=second_order)
     res = run_msckf(ds, cfg, T0=T0) if msckf else run_slam(ds, cfg, T0=T0)
@@ -139,7 +146,7 @@ def dr_nees_run(seed: int, n_steps: int = 150, prior_std: float = DEFAULT_PRIOR_
     on the drive of ``seed``: the :func:`pose_consistency` dict (steps 1..T-1)."""
     ds = simulate_drive(seed, n_steps, 1.0, every)  # the pixels do not matter here
     T0 = sample_initial_pose(ds.gt_poses[0], prior_std, seed)
-    poses, covs = _dead_reckoning(ds, T0, prior_std)
+    poses, covs = dead_reckoning_run(ds, T0, prior_std)
     return pose_consistency(poses, covs, ds.gt_poses)
 
 
@@ -154,7 +161,7 @@ def slam_nees_run(seed: int, n_steps: int = 150, invariant: bool = False,
     module notes; the MSCKF has no per-observation NIS: ``nis_mean`` is NaN)."""
     ds = simulate_drive(seed, n_steps, sigma_px, every)
     T0 = sample_initial_pose(ds.gt_poses[0], prior_std, seed)
-    return _slam(ds, T0, invariant, prior_std, sigma_px, second_order, msckf)
+    return slam_run(ds, T0, invariant, prior_std, sigma_px, second_order, msckf)
 
 
 def compare_nees_run(seed: int, n_steps: int = 150, prior_std: float = DEFAULT_PRIOR_STD,
@@ -164,10 +171,10 @@ def compare_nees_run(seed: int, n_steps: int = 150, prior_std: float = DEFAULT_P
     :func:`dr_nees_run` and :func:`slam_nees_run`). One simulation for the three."""
     ds = simulate_drive(seed, n_steps, sigma_px, every)
     T0 = sample_initial_pose(ds.gt_poses[0], prior_std, seed)
-    poses, covs = _dead_reckoning(ds, T0, prior_std)
+    poses, covs = dead_reckoning_run(ds, T0, prior_std)
     return {"dr": pose_consistency(poses, covs, ds.gt_poses),
-            "ekf": _slam(ds, T0, False, prior_std, sigma_px),
-            "iekf": _slam(ds, T0, True, prior_std, sigma_px)}
+            "ekf": slam_run(ds, T0, False, prior_std, sigma_px),
+            "iekf": slam_run(ds, T0, True, prior_std, sigma_px)}
 
 
 def lesson_slam_run(job) -> dict:

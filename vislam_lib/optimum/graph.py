@@ -34,7 +34,7 @@ from ..core.slam import SlamConfig, step_noises
 
 __all__ = ["X", "L", "PERM", "to_gtsam_cov", "to_our_cov", "stereo_noise_sigmas",
            "StepFactors", "DriveGraph", "camera_points",
-           "reprojection_errors"]
+           "gaussian_noise", "reprojection_errors"]
 
 X = gtsam.symbol_shorthand.X
 L = gtsam.symbol_shorthand.L
@@ -57,7 +57,7 @@ def stereo_noise_sigmas(sigma_px: float) -> np.ndarray:
     return np.array([sigma_px, sigma_px, sigma_px / np.sqrt(2.0)])
 
 
-def _gaussian(C, what: str):
+def gaussian_noise(C, what: str):
     """A GTSAM Gaussian noise model of covariance C, or FilterHealthError if C is not PD."""
     try:
         np.linalg.cholesky(C)
@@ -105,11 +105,11 @@ class DriveGraph:
     def prior(self, T0) -> gtsam.PriorFactorPose3:
         s = self.config.prior_std
         return gtsam.PriorFactorPose3(X(0), gtsam.Pose3(T0),
-                                      _gaussian(s**2 * np.eye(6), "the prior on X_0"))
+                                      gaussian_noise(s**2 * np.eye(6), "the prior on X_0"))
 
     def between(self, t: int) -> gtsam.BetweenFactorPose3:
         """The factor X_t -> X_{t+1} of the twist measured at step t."""
-        noise = _gaussian(to_gtsam_cov(self.W[t]), f"step {t} -> {t + 1}")
+        noise = gaussian_noise(to_gtsam_cov(self.W[t]), f"step {t} -> {t + 1}")
         return gtsam.BetweenFactorPose3(X(t), X(t + 1), gtsam.Pose3(self.motion[t]), noise)
 
     def stereo(self, t: int, j: int, z) -> gtsam.GenericStereoFactor3D:

@@ -38,6 +38,7 @@ __all__ = [
     "associate",
     "Evaluation",
     "evaluate",
+    "rpe_unit",
 ]
 
 KITTI_LENGTHS = (100.0, 200.0, 300.0, 400.0, 500.0, 600.0, 700.0, 800.0)
@@ -154,7 +155,9 @@ def ate(est, gt, align: str = "se3") -> ATEResult:
 
 
 # ---------------------------------------------------------------- RPE
-def _check_unit(unit: str) -> str:
+def rpe_unit(unit: str) -> str:
+    """The RPE's unit of ``delta``, ``'frames'`` or ``'meters'`` (also ``f``, ``m``,
+    ``metres``), or a MetricsError."""
     u = {"frames": "frames", "f": "frames", "meters": "meters", "m": "meters",
          "metres": "meters"}.get(str(unit).lower())
     if u is None:
@@ -169,7 +172,7 @@ def rpe_pairs(poses, delta, unit: str = "frames") -> np.ndarray:
     path length summed step by step from ``i`` first reaches ``δ`` (``>=``), then from ``j``,
     the running sum restarting at 0 (evo's ``filter_pairs_by_path``)."""
     poses = check_poses(poses, "poses")
-    unit = _check_unit(unit)
+    unit = rpe_unit(unit)
     n = len(poses)
     if unit == "frames":
         if float(delta) != int(delta) or int(delta) < 1:
@@ -227,7 +230,7 @@ def rpe(est, gt, delta=1, unit: str = "frames", align: str = "none",
         est = align_trajectory(est, gt, align)[0]
     if pairs_from not in ("est", "gt"):
         raise MetricsError(f"rpe: pairs_from must be 'est' or 'gt', got {pairs_from!r}")
-    unit = _check_unit(unit)
+    unit = rpe_unit(unit)
     pairs = rpe_pairs(est if pairs_from == "est" else gt, delta, unit)
     if len(pairs) == 0:
         raise MetricsError(f"rpe: delta = {delta} ({unit}) gives no pair on a trajectory of "

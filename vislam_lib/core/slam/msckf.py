@@ -168,8 +168,8 @@ def project_out_feature(H_x, H_f, r):
     """Left null-space projection of stacked tracks: with ``H_f = [Q₁ Q₂] [R; 0]``
     (..., m, 3), return ``(Q₂ᵀ H_x, Q₂ᵀ r)`` (m - 3 rows each). Rows must be whitened
     (unit noise): Q₂ is orthonormal, so the projected noise stays the identity. The textbook
-    form: the filter uses the same rows' information without forming Q₂
-    (``_tracks_information``), and the tests check the two agree."""
+    form: the filter uses the same rows' information without forming Q₂ (the Schur
+    complement of the point, in the module's docstring), and the tests check the two agree."""
     Q = np.linalg.qr(H_f, mode="complete")[0]
     Q2t = np.swapaxes(Q[..., :, 3:], -1, -2)
     return Q2t @ H_x, np.einsum("...ij,...j->...i", Q2t, r)

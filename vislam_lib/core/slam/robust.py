@@ -32,14 +32,15 @@ from .update import joint_update, observation_nis
 
 __all__ = ["ROBUST_MODELS", "weights", "weight_function", "nis_distribution", "fit_student_t",
            "gate_threshold", "config_nis_distribution", "truncated_mean", "nis_quantiles",
-           "UpdateOutcome", "robust_update"]
+           "UpdateOutcome", "robust_update", "STEREO_DIM"]
 
 ROBUST_MODELS = ("student-t", "huber")
-_D = 4  # dimension of one stereo residual
+#: the dimension of one stereo residual ``[uL, vL, uR, vR]``
+STEREO_DIM = 4
 NU_MAX = 1000.0  # the largest ν fit_student_t returns: 4 F(4, 1000) is χ²₄ within 0.4 %
 
 
-def weights(nis, kind: str, param: float, d: int = _D) -> np.ndarray:
+def weights(nis, kind: str, param: float, d: int = STEREO_DIM) -> np.ndarray:
     """(k,) weights of residuals with NIS ``nis`` (k,): Student-t ``(ν + d) / (ν + NIS)``
     (``param`` = ν), Huber ``min(1, k / √NIS)`` (``param`` = k, in Mahalanobis σ)."""
     nis = np.asarray(nis, dtype=float)
@@ -54,7 +55,7 @@ def _param(config) -> float:
     return config.robust_dof if config.robust == "student-t" else config.huber_k
 
 
-def weight_function(config, d: int = _D):
+def weight_function(config, d: int = STEREO_DIM):
     """``nis -> w`` of a ``SlamConfig`` for residuals of d rows (None when
     ``config.robust`` is None)."""
     if config.robust is None:
@@ -63,7 +64,7 @@ def weight_function(config, d: int = _D):
     return lambda nis: weights(nis, kind, p, d)
 
 
-def nis_distribution(kind: str | None = None, param: float | None = None, d: int = _D):
+def nis_distribution(kind: str | None = None, param: float | None = None, d: int = STEREO_DIM):
     """The law of one residual's NIS ``rᵀ S⁻¹ r`` under the pixel model (a frozen scipy
     distribution): χ²_d (Gaussian, ``kind`` None), ``d F(d, ν)`` (Student-t) or, for Huber,
     the radial law of the density ``∝ exp(-ρ_k(√NIS))`` (s = √NIS has the density
@@ -83,7 +84,7 @@ def nis_distribution(kind: str | None = None, param: float | None = None, d: int
                      f"{ROBUST_MODELS}")
 
 
-def config_nis_distribution(config, d: int = _D):
+def config_nis_distribution(config, d: int = STEREO_DIM):
     """:func:`nis_distribution` of a ``SlamConfig``'s pixel model, for residuals of d rows."""
     if config.robust is None:
         return nis_distribution(None, None, d)
@@ -96,7 +97,7 @@ def gate_threshold(config) -> float | None:
     false-alarm rate under the model the filter assumes)."""
     if config.gate is None or config.robust is None:
         return config.gate
-    return float(config_nis_distribution(config).ppf(stats.chi2.cdf(config.gate, _D)))
+    return float(config_nis_distribution(config).ppf(stats.chi2.cdf(config.gate, STEREO_DIM)))
 
 
 def truncated_mean(dist, gate: float | None) -> float:
@@ -107,7 +108,7 @@ def truncated_mean(dist, gate: float | None) -> float:
     return float(dist.ppf(p).mean())
 
 
-def fit_student_t(nis, gate: float | None, d: int = _D) -> tuple[float, float]:
+def fit_student_t(nis, gate: float | None, d: int = STEREO_DIM) -> tuple[float, float]:
     """The Student-t pixel model that best explains NIS values computed with a nominal V
     and accepted below ``gate``: ``(s, ν)`` with the model's V = s² V_nominal, by maximum
     likelihood of the truncated law (``NIS / s²`` follows ``d F(d, ν)`` below

@@ -23,7 +23,7 @@ from ..errors import FilterHealthError
 from .state import JointState
 
 __all__ = ["H_times", "stereo_rows", "stereo_noise", "compress_stereo", "observation_nis",
-           "joint_update", "update", "add_landmarks", "marginalize"]
+           "innovation_cholesky", "joint_update", "update", "add_landmarks", "marginalize"]
 
 
 def H_times(Hp, Hm, X) -> np.ndarray:
@@ -71,7 +71,9 @@ def compress_stereo(Hp, Hm, r, V):
     return f(Hp), f(Hm), f(r), stereo_noise(V)
 
 
-def _cholesky(S, t, what):
+def innovation_cholesky(S, t, what):
+    """The lower Cholesky factor of the innovation covariance S (m, m) of ``what`` at step t,
+    or a :class:`FilterHealthError` naming them when S is not positive definite."""
     try:
         return cholesky(S, lower=True, check_finite=False)
     except LinAlgError as err:
@@ -119,7 +121,7 @@ def joint_update(st: JointState, model, rows, Hp, Hm, r, V, t: int = 0) -> int:
         S.flat[::m + 1] += np.tile(Vd, k)
     else:
         S.reshape(k, d, k, d)[diag_blocks] += Vd
-    L = _cholesky(S, t, f"{k} observations")
+    L = innovation_cholesky(S, t, f"{k} observations")
     Bt = dtrsm(1.0, L, HS.T, side=1, lower=1, trans_a=1, overwrite_b=1)  # (N, m), F-order
     y = solve_triangular(L, r.reshape(m), lower=True, check_finite=False)
     delta = Bt @ y
