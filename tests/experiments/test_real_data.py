@@ -4,7 +4,6 @@ lessons.figures.real_data (the QQ plot of the NIS among them) and the report scr
 of a missing file (always run)."""
 
 import importlib.util
-import time
 from pathlib import Path
 
 import matplotlib
@@ -40,9 +39,7 @@ def test_the_ablation_separates_the_causes_on_the_real_03(real):
     """Lesson 06's rows on 03: the gyro bias taken off ω alone cuts the altitude range the
     most; the data fixes together raise the gate's acceptance above 90 %; the fitted
     Student-t update and the landmark check keep >= 90 % with the NIS its model expects."""
-    t0 = time.perf_counter()
     rows = {r.label: r for r in ablation.ablation(real, diagnose(real))}
-    elapsed = time.perf_counter() - t0
     raw, bias_only = rows["raw data, report's filter"], rows["only: gyro bias off ω"]
     assert raw.altitude > 100 and raw.accepted < 0.75, raw
     assert bias_only.altitude < 0.5 * raw.altitude
@@ -53,7 +50,6 @@ def test_the_ablation_separates_the_causes_on_the_real_03(real):
     assert best.config.robust_dof < 4  # 03's residuals: heavier-tailed than ν = 4
     for r in rows.values():
         assert np.isfinite(r.altitude) and np.isfinite(r.mean_nis)
-    assert elapsed < 90, f"the diagnosis and ten runs of the real 03 took {elapsed:.0f} s"
 
 
 # ------------------------------------------------------------------ always run

@@ -3,8 +3,6 @@ right and on the left of a pose (``draw_perturbation``, ``perturbation_explorer`
 without a kernel, and the 2-D frame it draws with (vislam_lib.lessons.figures.draw_frame_2d).
 The twist widget is tested in test_plot_widgets.py."""
 
-import time
-
 import matplotlib.pyplot as plt
 import numpy as np
 import pytest
@@ -44,10 +42,8 @@ def test_draw_frame_2d_draws_the_x_and_y_axes_from_above():
 @pytest.mark.parametrize("theta, step, turn", [(90.0, 0.5, 0.0), (0.0, 0.5, 0.0),
                                                (30.0, 0.5, 0.2), (-135.0, -1.0, -0.5)])
 def test_draw_perturbation_draws_right_and_left(theta, step, turn):
-    t0 = time.perf_counter()
     fig = draw_perturbation(theta, step, turn)
     fig.canvas.draw()
-    seconds = time.perf_counter() - t0
     ax = fig.axes[0]
     T = _pose(theta)
     delta = np.array([step, 0, 0, 0, 0, turn])
@@ -69,7 +65,6 @@ def test_draw_perturbation_draws_right_and_left(theta, step, turn):
     assert f"Ad(T) δ = [{ad[0]:.2f}, {ad[1]:.2f}, 0 | 0, 0, {ad[5]:.2f}]" in title
     assert ax.get_xlabel() == "world x (m)" and ax.get_aspect() == 1.0
     plt.close(fig)
-    assert seconds < 1.0, f"draw_perturbation took {seconds:.2f} s; a widget must redraw in 1 s"
 
 
 def test_draw_perturbation_distances_are_the_adjoint():

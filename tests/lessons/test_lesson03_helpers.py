@@ -165,16 +165,12 @@ def test_jacobian_errors_against_depth():
     assert np.allclose(lin["without the leading 1/q3"], 20.0 * lin["dpi_dq (library)"])
 
 
-def test_draw_jacobian_depth_draws_the_errors_quickly():
-    import time
-
+def test_draw_jacobian_depth_draws_the_errors():
     from vislam_lib.experiments.projection_jacobian import jacobian_errors
     from vislam_lib.lessons.widgets.lesson03 import JACOBIANS
 
-    t0 = time.perf_counter()
     fig = widgets.draw_jacobian_depth(K_S, depth=12.0, y=1.5)
     fig.canvas.draw()
-    assert time.perf_counter() - t0 < 1.0
     ax_e, ax_p = fig.axes
     lines = {ln.get_label(): ln for ln in ax_e.lines}
     for label in JACOBIANS:

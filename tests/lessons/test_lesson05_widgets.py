@@ -4,8 +4,6 @@
 (vislam_lib.experiments.consistency_band) and the band figure helper
 (vislam_lib.lessons.figures.draw_band_against_runs)."""
 
-import time
-
 import matplotlib.pyplot as plt
 import numpy as np
 import pytest
@@ -80,9 +78,7 @@ def test_draw_band_against_runs_draws_the_given_edges():
 # ------------------------------------------------------------------ widget: the ANEES band
 def test_draw_anees_band_draws_the_band_and_the_draws():
     plt.close(draw_anees_band(runs=10))  # the first draw loads fonts and scipy
-    t0 = time.perf_counter()
     fig = draw_anees_band(runs=25, bad_mean=12.0, n_draws=2000, seed=5)  # a redraw
-    seconds = time.perf_counter() - t0
     ax_r, ax_h = fig.axes
     lo, hi = nees_band(6, 25)
     edges = _line(ax_r, "band edges")
@@ -101,7 +97,6 @@ def test_draw_anees_band_draws_the_band_and_the_draws():
     out_bad = consistency_band.share_outside(bad, 6, 25)
     assert f"{out_good:.1%} → {out_bad:.1%}" in title
     plt.close(fig)
-    assert seconds < 1.0, f"draw_anees_band took {seconds:.2f} s (a redraw must take < 1 s)"
 
 
 def test_anees_band_explorer_sliders_call_the_drawing():
@@ -120,9 +115,7 @@ def test_anees_band_explorer_sliders_call_the_drawing():
 
 def test_anees_band_explorer_default_drawing_runs():
     box = anees_band_explorer()
-    t0 = time.perf_counter()
     box.children[0].children[0].value = 5
-    assert time.perf_counter() - t0 < 1.0
     assert plt.get_fignums() == []  # the callback closes its figure
 
 

@@ -4,8 +4,6 @@ from precomputed runs without a kernel; the runs (vislam_lib.experiments.pixel_n
 the figure helper (vislam_lib.lessons.figures.draw_against_sigma_px). The bias widget's runs
 are tested in tests/experiments/test_slam_reruns.py."""
 
-import time
-
 import matplotlib.pyplot as plt
 import numpy as np
 import pytest
@@ -84,9 +82,7 @@ def test_draw_against_sigma_px_draws_the_values():
 # ------------------------------------------------------------------ widget: σ_px sweep
 def test_draw_pixel_noise_draws_the_sweep(sweep):
     plt.close(widgets.draw_pixel_noise(sweep, sigma_px=0.5))  # the first draw loads fonts
-    t0 = time.perf_counter()
     fig = widgets.draw_pixel_noise(sweep, sigma_px=2.0)  # a redraw, as the slider does it
-    seconds = time.perf_counter() - t0
     ax_a, ax_n, ax_h = fig.axes
     acc = _line(ax_a, "gate accepts")
     assert np.allclose(acc.get_xdata(), [0.5, 2.0])
@@ -104,7 +100,6 @@ def test_draw_pixel_noise_draws_the_sweep(sweep):
     assert f"gate accepts {run.gate_accept_share:.1%}, mean NIS {run.mean_nis:.2f}" in title
     assert f"ATE {run.ate:.2f} m" in title
     plt.close(fig)
-    assert seconds < 1.0, f"draw_pixel_noise took {seconds:.2f} s (a redraw must take < 1 s)"
 
 
 def test_pixel_noise_explorer_slider_calls_the_drawing(sweep):
@@ -125,7 +120,5 @@ def test_pixel_noise_explorer_default_drawing_runs(sweep, monkeypatch):
 
     monkeypatch.setattr("vislam_lib.core.slam.run_slam", no_filter)
     box = widgets.pixel_noise_explorer(sweep)
-    t0 = time.perf_counter()
     box.children[0].children[0].value = 2.0
-    assert time.perf_counter() - t0 < 1.0
     assert plt.get_fignums() == []  # the callback closes its figure

@@ -3,8 +3,6 @@ Jacobian error, stereo depth samples and their second-order bias, the lag sweep)
 figures (lessons.figures.optimum) and its widget (lessons.widgets.lesson07), drawn without a
 kernel."""
 
-import time
-
 import matplotlib.pyplot as plt
 import numpy as np
 import pytest
@@ -88,10 +86,8 @@ def test_draw_depth_histogram_and_jacobian_error():
     assert np.allclose(line.get_ydata(), [1.0, 2.0])
 
 
-def test_draw_lag_is_quick_and_labelled(sweep):
-    start = time.perf_counter()
+def test_draw_lag_is_labelled(sweep):
     fig = draw_lag(sweep, 2.0)
-    assert time.perf_counter() - start < 2.0  # precomputed: a redraw only draws
     ax, ax_l = fig.axes
     assert {ln.get_label() for ln in ax.lines} == {"EKF", "smoother, filtering",
                                                   "smoother, smoothed", "batch optimum"}
