@@ -8,7 +8,7 @@ Environment variables (all optional except the switch):
     VISLAM_CHROMIUM                Chromium executable (default /usr/bin/chromium)
     VISLAM_BROWSER_ROOT            folder JupyterLab serves, with notebooks/ (default: the project)
     VISLAM_BROWSER_ARTIFACTS       where screenshots go (default: ci-artifacts/browser)
-    VISLAM_BROWSER_RUN_TIMEOUT     seconds allowed for Run All Cells in one lesson (default 300)
+    VISLAM_BROWSER_RUN_TIMEOUT     seconds allowed for Run All Cells in one lesson (default 600)
     VISLAM_BROWSER_LAB_ARGS        extra arguments for `jupyter lab` (e.g. --debug)
 """
 

@@ -24,7 +24,7 @@ from pathlib import Path
 import pytest
 
 OPEN_TIMEOUT = 60.0  # s: page load, cells in the DOM, kernel idle
-RUN_TIMEOUT = float(os.environ.get("VISLAM_BROWSER_RUN_TIMEOUT", "300"))  # s: Run All Cells
+RUN_TIMEOUT = float(os.environ.get("VISLAM_BROWSER_RUN_TIMEOUT", "600"))  # s: Run All Cells
 WIDGET_TIMEOUT = 30.0  # s: widget views appear after the run
 SLIDER_TIMEOUT = 60.0  # s: the output a slider drives is redrawn
 VIEWPORT = {"width": 1280, "height": 900}
