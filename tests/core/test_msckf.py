@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from vislam_lib.core.camera import stereo_matrix
+from vislam_lib.core.camera import dpi_dq, pi, stereo_matrix
 from vislam_lib.core.errors import InputError
 from vislam_lib.core.lie import exp_se3, hat
 from vislam_lib.core.metrics import ate, nees_band, nis_gate
@@ -74,6 +74,10 @@ def test_track_jacobians_match_finite_differences():
     C = CAM_T_IMU @ np.linalg.inv(poses)
     for a, b in zip(track_jacobians(K_S, CAM_T_IMU, None, f, C=C), (z, Hp, Hf), strict=False):
         assert np.allclose(a, b, rtol=1e-12, atol=1e-9)
+    # the written-out H_f is the textbook chain K_s π'(q) C₃ (lesson 03)
+    q = np.einsum("nij,j->ni", C[:, :, :3], f) + C[:, :, 3]
+    assert np.allclose(z, pi(q) @ K_S.T, rtol=1e-12)
+    assert np.allclose(Hf, K_S @ dpi_dq(q)[..., :3] @ C[:, :3, :3], rtol=1e-12, atol=1e-12)
 
 
 def test_triangulation_recovers_the_point():

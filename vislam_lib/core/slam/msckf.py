@@ -41,7 +41,7 @@ from scipy import stats
 from scipy.linalg import LinAlgError, LinAlgWarning, cholesky, lu_factor, lu_solve, solve_triangular
 from threadpoolctl import threadpool_limits
 
-from ..camera import TriangulationLimits, dpi_dq, pi, triangulate
+from ..camera import TriangulationLimits, pi, triangulate
 from ..errors import FilterHealthError, InputError
 from ..lie import adjoint, exp_se3, hat, inv_se3
 from ..predict import check_motion
@@ -141,10 +141,19 @@ def _triangulate(K_s, cam_T_imu, K, b, poses, z, mask=None, iterations: int = 4,
 def point_pixels(K_s, C, f):
     """Stereo pixels of points f (..., 3) seen through the optical_T_world transforms
     C (..., n, 4, 4), with their Jacobian in f: ``(z (..., n, 4), H_f (..., n, 4, 3),
-    q (..., n, 4))``; the point-only part of :func:`track_jacobians`."""
+    q (..., n, 4))``; the point-only part of :func:`track_jacobians`.
+
+    ``H_f = K_s π'(q) C₃`` (C₃ = ``C[:, :3]``) written out: ``π'(q) = (I - π(q) e₃ᵀ) / q₃``
+    (:func:`~vislam_lib.core.camera.dpi_dq`), so ``H_f = (K_s C₃ - z (e₃ᵀ C₃)) / q₃``: one
+    product with ``K_s C`` instead of a 4 x 4 Jacobian per sighting (the tests check the two
+    agree)."""
+    C = np.asarray(C, dtype=float)
+    P = np.asarray(K_s) @ C  # (..., n, 4, 4): K_s C
+    u = np.einsum("...nij,...j->...ni", P[..., :, :3], f) + P[..., :, 3]  # K_s q
     q = np.einsum("...nij,...j->...ni", C[..., :, :3], f) + C[..., :, 3]
-    z = pi(q) @ np.asarray(K_s).T
-    H_f = (np.asarray(K_s) @ dpi_dq(q)[..., :3]) @ C[..., :3, :3]
+    inv3 = 1.0 / q[..., 2]
+    z = u * inv3[..., None]  # K_s π(q)
+    H_f = (P[..., :, :3] - z[..., :, None] * C[..., None, 2, :3]) * inv3[..., None, None]
     return z, H_f, q
 
 
