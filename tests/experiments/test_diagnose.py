@@ -20,6 +20,11 @@ from vislam_lib.experiments.diagnose.motion import (
     _vector_from_model,
     corrected_twists_jacobian,
 )
+from vislam_lib.experiments.diagnose.odometry import (
+    _inverse_depth_points,
+    _residuals,
+    _TwoViewProblem,
+)
 
 ALL = ("gyro_bias", "omega_rotation", "velocity_scale", "time_offset", "extrinsic_rotation")
 FAULTS = sim.Faults(gyro_bias=(-0.01, -0.01, 0.002), omega_rotation=(0.05, -0.04, 0.0),
@@ -136,6 +141,33 @@ def test_visual_odometry_matches_ground_truth(faulty):
     e_vo = np.median(dg.reprojection_errors(pairs, ds, vo.D))
     e_report = np.median(dg.reprojection_errors(pairs, ds, dg.relative_poses(ds)))
     assert e_vo < 0.7 * e_report
+
+
+def test_two_view_jacobians_match_finite_differences(faulty):
+    """The adjustment's Jacobians of the second view's pixels, in the point's inverse depth
+    (a, b, ρ) and in the right perturbation δ of the relative pose (``D exp(δ^)``)."""
+    ds, pairs, vo = faulty
+    prob = _TwoViewProblem.of(ds, pairs, 1.0, 3.0)
+    rng = np.random.default_rng(0)
+    p = _inverse_depth_points(ds, pairs.z0)
+    res = _residuals(prob, vo.D, p, 0.0)
+    for k in rng.choice(len(p), 5, replace=False):
+        t = pairs.step[k]
+
+        def r1_of_point(x, k=k):
+            q = p.copy()
+            q[k] = x
+            return _residuals(prob, vo.D, q, 0.0).r1[k]
+
+        def r1_of_pose(xi, k=k, t=t):
+            D = vo.D.copy()
+            D[t] = D[t] @ exp_se3(xi)
+            return _residuals(prob, D, p, 0.0).r1[k]
+        # r1 = z1 - h: its Jacobians are those of h with the sign turned
+        np.testing.assert_allclose(-fd_jacobian(r1_of_point, p[k]), res.J1p[k],
+                                   rtol=1e-5, atol=1e-4)
+        np.testing.assert_allclose(-fd_jacobian(r1_of_pose, np.zeros(6)), res.J1d[k],
+                                   rtol=1e-5, atol=1e-4)
 
 
 def test_fit_recovers_injected_faults(faulty):

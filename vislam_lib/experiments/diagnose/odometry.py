@@ -13,8 +13,8 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ...core.camera import dpi_dq, stereo_matrix
-from ...core.lie import exp_se3, inv_se3, log_se3, odot
+from ...core.camera import stereo_matrix
+from ...core.lie import exp_se3, inv_se3, log_se3
 from ...core.sym3 import inv_sym3
 from ...data import Dataset
 from .motion import compose_steps, relative_poses
@@ -193,15 +193,30 @@ def _residuals(prob: _TwoViewProblem, D, p, c, cut=None) -> _Residuals:
     X, oTi, Ks = prob.X, prob.oTi, prob.Ks
     q0 = np.stack([p[:, 0], p[:, 1], np.ones(len(p)), p[:, 2]], axis=1)
     r0 = prob.pairs.z0 - q0 @ Ks.T
-    C = (oTi @ inv_se3(D) @ X)[prob.pairs.step]  # optical k -> optical k+1, (n, 4, 4)
+    C_pair = oTi @ inv_se3(D) @ X  # optical k -> optical k+1, (T-1, 4, 4)
+    C, KC = C_pair[prob.pairs.step], (Ks @ C_pair)[prob.pairs.step]  # (n, 4, 4)
     q1 = np.einsum("nij,nj->ni", C, q0)
-    A1 = Ks @ dpi_dq(q1)
-    r1 = prob.pairs.z1 - (q1 / q1[:, 2:3]) @ Ks.T
+    inv3 = 1.0 / q1[:, 2, None]
+    z1 = np.einsum("nij,nj->ni", KC, q0) * inv3  # K_s π(q1)
+    r1 = prob.pairs.z1 - z1
     r0[:, 2] -= c
     r1[:, 2] -= c
     s1 = q1 @ X.T  # homogeneous IMU coordinates at k+1, [s; ρ]
-    J1p = A1 @ C[:, :, _POINT_COLUMNS]
-    J1d = -(A1 @ oTi) @ odot(s1)
+    # K_s π'(q1) = (K_s - z1 e₃ᵀ) / q1₃ (π'(q) = (I - π(q) e₃ᵀ) / q₃, camera.dpi_dq), so the
+    # products with C's point columns and with oTi need no 4 x 4 Jacobian per point
+    J1p = KC - z1[:, :, None] * C[:, None, 2, :]
+    J1p *= inv3[:, :, None]
+    J1p = J1p[:, :, _POINT_COLUMNS]
+    M = z1[:, :, None] * -oTi[2, :3]
+    M += (Ks @ oTi)[:, :3]
+    M *= inv3[:, :, None]  # (n, 4, 3): K_s π'(q1) oTi without its zero last column
+    # -M [ρ I, -s^] (odot(s1)): a row m of M gives [-ρ m, -m s^ = m × s]
+    J1d = np.empty((len(M), 4, 6))
+    J1d[:, :, :3] = -s1[:, 3, None, None] * M
+    s = s1[:, None, :3]
+    J1d[:, :, 3] = M[:, :, 1] * s[:, :, 2] - M[:, :, 2] * s[:, :, 1]
+    J1d[:, :, 4] = M[:, :, 2] * s[:, :, 0] - M[:, :, 0] * s[:, :, 2]
+    J1d[:, :, 5] = M[:, :, 0] * s[:, :, 1] - M[:, :, 1] * s[:, :, 0]
     d = np.sqrt(np.sum(r0**2, 1) + np.sum(r1**2, 1)) / prob.sigma_px
     w = np.where(d <= prob.huber, 1.0, prob.huber / np.maximum(d, 1e-12))
     if cut is not None:  # (a tiny weight keeps the point's own 3x3 block invertible)
