@@ -160,14 +160,16 @@ def kf_predict(x, P, F, Q):
     return x, P
 
 
-def innovation_cholesky(S):
+def innovation_cholesky(S, where: str = "Kalman update"):
     """The lower Cholesky factor L (..., m, m) of the innovation covariance S, or a
-    :class:`FilterHealthError` when S is not positive definite."""
+    :class:`FilterHealthError` naming ``where`` (the update, its step) when S is not
+    positive definite."""
     try:
         return np.linalg.cholesky(S)
     except np.linalg.LinAlgError as err:
-        raise FilterHealthError("Kalman update: the innovation covariance S = H P Hᵀ + R is "
-                                "not positive definite") from err
+        m = np.shape(S)[-1]
+        raise FilterHealthError(f"{where}: the innovation covariance S "
+                                f"({m}x{m}) is not positive definite") from err
 
 
 def innovation_update(x, P, r, H, R):

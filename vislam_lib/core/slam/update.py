@@ -15,15 +15,16 @@ The update (the report's eq. (9)-(11), corrected):
 from __future__ import annotations
 
 import numpy as np
-from scipy.linalg import LinAlgError, cholesky, solve_triangular
+from scipy.linalg import solve_triangular
 from scipy.linalg.blas import dtrsm
 
 from ..camera import landmark_from_stereo, observe
 from ..errors import FilterHealthError
+from ..kalman import innovation_cholesky
 from .state import JointState
 
 __all__ = ["H_times", "stereo_rows", "stereo_noise", "compress_stereo", "observation_nis",
-           "innovation_cholesky", "joint_update", "update", "add_landmarks", "marginalize"]
+           "joint_update", "update", "add_landmarks", "marginalize"]
 
 
 def H_times(Hp, Hm, X) -> np.ndarray:
@@ -71,17 +72,6 @@ def compress_stereo(Hp, Hm, r, V):
     return f(Hp), f(Hm), f(r), stereo_noise(V)
 
 
-def innovation_cholesky(S, t, what):
-    """The lower Cholesky factor of the innovation covariance S (m, m) of ``what`` at step t,
-    or a :class:`FilterHealthError` naming them when S is not positive definite."""
-    try:
-        return cholesky(S, lower=True, check_finite=False)
-    except LinAlgError as err:
-        raise FilterHealthError(f"step {t}: the innovation covariance S = H Σ Hᵀ + V of "
-                                f"{what} ({S.shape[0]}x{S.shape[0]}) is not positive definite"
-                                ) from err
-
-
 def observation_nis(st: JointState, rows, Hp, Hm, r, V, t: int = 0) -> np.ndarray:
     """(k,) NIS ``rᵢᵀ Sᵢ⁻¹ rᵢ`` of each observation on its own, ``Sᵢ = Hᵢ Σᵢ Hᵢᵀ + V`` with
     Σᵢ the (9, 9) block of the pose and observation i's landmark (rows (k, 3)).
@@ -121,7 +111,7 @@ def joint_update(st: JointState, model, rows, Hp, Hm, r, V, t: int = 0) -> int:
         S.flat[::m + 1] += np.tile(Vd, k)
     else:
         S.reshape(k, d, k, d)[diag_blocks] += Vd
-    L = innovation_cholesky(S, t, f"{k} observations")
+    L = innovation_cholesky(S, f"step {t}: the update of {k} observations")
     Bt = dtrsm(1.0, L, HS.T, side=1, lower=1, trans_a=1, overwrite_b=1)  # (N, m), F-order
     y = solve_triangular(L, r.reshape(m), lower=True, check_finite=False)
     delta = Bt @ y
