@@ -248,7 +248,7 @@ def diagnose(ds: Dataset, *, bootstrap: int = 20, rng=0) -> Diagnosis:
     how). ``bootstrap`` resamples of blocks of 25 steps give the σ of the twist fit;
     ``rng`` seeds them. Runs with one BLAS thread: its products are tall and thin (one row
     per correspondence or step), where a second thread costs more in synchronisation than it
-    gives. Takes about 2 s on a 1000-step file (the real 03, 2 cores)."""
+    gives. Takes 2-3 s on a 1000-step file (the real 03, 2 cores)."""
     with threadpool_limits(limits=1, user_api="blas"):
         return _diagnose(ds, bootstrap, rng)
 
