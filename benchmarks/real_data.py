@@ -5,7 +5,8 @@ ground truth: the file's own measured model, CONTRIBUTING.md §7), and prints th
 judge SLAM without ground truth: the altitude range of the estimate (raw, and with the
 best-fit plane removed: the first IMU frame is not level), the share of observations the gate
 accepts, the mean NIS of the accepted residuals against its expectation behind the gate, and
-the time per file (the whole command: loading, diagnosis, filter; and the filter alone). With
+the time per file (the whole command: loading, diagnosis, filter, outputs; and the diagnosis
+and the filter alone, from its summary.json). With
 the MSCKF (``vislam run``'s default filter) the NIS is that of whole tracks per degree of
 freedom (against its mean behind each track's gate, ``msckf.gated_nis_per_dof``), with the
 joint EKF that of each accepted observation (its mean behind
@@ -157,6 +158,7 @@ def file_row(path: Path, folder: Path, repeat: int = 1) -> dict:
                                  "gate_accept_share", "mean_nis", "runtime_s", "wall_s",
                                  "wall_runs_s")}
     row["expected_nis"] = expected_nis(SlamConfig(sigma_px=cfg.get("sigma_px", 1.0)))
+    row["diagnosis_s"] = s["model"].get("diagnosis_s")  # None: no diagnosis ran
     row["filter"] = s.get("filter", "ekf")
     if row["mean_nis"] is None and s.get("nis_per_dof") is not None:
         # the MSCKF scores whole tracks: their NIS per degree of freedom against its mean
@@ -260,13 +262,14 @@ def main(argv=None) -> int:
                         "baseline, noise, gyro bias,\nvelocity offset, disparity offset and "
                         "repeated frames unlike the real 03's")
     print(f"{'file':<22s} {'flat':>6s} {'alt':>6s} {'accept':>7s} {'NIS':>5s} {'exp':>5s} "
-          f"{'filter':>7s} {'command':>8s}")
-    print(f"{'':<22s} {'m':>6s} {'m':>6s} {'':>7s} {'':>5s} {'':>5s} {'s':>7s} {'s':>8s}")
+          f"{'diag':>5s} {'filter':>7s} {'command':>8s}")
+    print(f"{'':<22s} {'m':>6s} {'m':>6s} {'':>7s} {'':>5s} {'':>5s} {'s':>5s} {'s':>7s} "
+          f"{'s':>8s}")
     for label, r in rows.items():
         cells = [_num(r[k], w, d) for k, w, d in (
             ("altitude_range_flat_m", 6, 1), ("altitude_range_m", 6, 1),
             ("gate_accept_share", 7, 3), ("mean_nis", 5, 2), ("expected_nis", 5, 2),
-            ("runtime_s", 7, 1), ("wall_s", 8, 1))]
+            ("diagnosis_s", 5, 1), ("runtime_s", 7, 1), ("wall_s", 8, 1))]
         print(f"{label:<22s} " + " ".join(cells))
     print(f"command: the least of {args.repeat} runs in this process (runs: "
           + "; ".join(f"{label} " + ", ".join(f"{w:.1f}" for w in r["wall_runs_s"])

@@ -70,6 +70,7 @@ def test_run_without_ground_truth_uses_the_measured_model(no_truth, tmp_path):
     summary = json.loads((out / "summary.json").read_text())
     model = summary["model"]
     assert model["kind"] == "measured" and len(model["applied"]) == 3
+    assert model["diagnosis_s"] > 0  # its wall time, recorded
     # the default filter is the invariant EKF, which has no bias state: the bias mean is
     # taken off ω in the data all the same
     assert model["config"]["gyro_bias"] is False and "no bias state" in text
@@ -83,6 +84,7 @@ def test_run_with_a_saved_diagnosis_applies_the_same(no_truth, diagnosis_file, t
     assert code == 0, err
     model = json.loads((tmp_path / "a" / "summary.json").read_text())["model"]
     assert model["kind"] == "diagnosis-file" and len(model["applied"]) == 3
+    assert model["diagnosis_s"] is None  # read, not measured
     assert model["config"]["gyro_bias"] is True  # the standard EKF takes the bias prior
     assert model["config"]["bias_prior_std"] < 0.005
 

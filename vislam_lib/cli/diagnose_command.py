@@ -12,6 +12,7 @@ plain model; ``--model measured`` asks for the measured model on a file with gro
 
 from __future__ import annotations
 
+import time
 from dataclasses import replace
 from pathlib import Path
 
@@ -79,7 +80,8 @@ def choose_model(args, ds, config, source):
     """(dataset, config, record, lines) of the model ``vislam run`` runs: ``ds`` corrected,
     ``config`` with the measured noise and bias prior (a --sigma-* given on the command line
     still wins), the ``model`` record of summary.json and the lines to print (one per
-    correction). The report's model returns ds and config unchanged."""
+    correction; ``diagnosis_s`` the diagnosis's wall time). The report's model returns ds and
+    config unchanged."""
     kind = args.model
     if kind is None:
         kind = "report" if ds.has_ground_truth or args.data is None else "measured"
@@ -94,9 +96,12 @@ def choose_model(args, ds, config, source):
 
     if args.mode != "dead-reckoning":
         check_observations(ds, config, source)  # what run() checks first, before diagnosing
+    diagnosis_s = None
     if kind == "measured":
         try:
+            t0 = time.perf_counter()
             d = diagnose(ds)
+            diagnosis_s = time.perf_counter() - t0
         except (InputError, np.linalg.LinAlgError) as err:
             if args.model is not None:  # asked for: the error is the answer
                 raise
@@ -130,7 +135,8 @@ def choose_model(args, ds, config, source):
               "config": {k: getattr(config, k) for k in (
                   "sigma_px", "sigma_v", "sigma_w", "gyro_bias", "bias_prior_std",
                   "bias_walk", "robust")},
-              "diagnosis": d.to_dict()}
+              "diagnosis": d.to_dict(),
+              "diagnosis_s": diagnosis_s}  # its wall time (None: read from a file)
     return corr.apply(ds), config, record, lines
 
 
