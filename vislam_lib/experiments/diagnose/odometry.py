@@ -209,7 +209,8 @@ def _residuals(prob: _TwoViewProblem, D, p, c, cut=None) -> _Residuals:
     J1p = J1p[:, :, _POINT_COLUMNS]
     M = z1[:, :, None] * -oTi[2, :3]
     M += (Ks @ oTi)[:, :3]
-    M *= inv3[:, :, None]  # (n, 4, 3): K_s π'(q1) oTi without its zero last column
+    M *= inv3[:, :, None]  # (n, 4, 3): the first 3 columns of K_s π'(q1) oTi (odot's
+    # last row is zero, so its last column multiplies nothing)
     # -M [ρ I, -s^] (odot(s1)): a row m of M gives [-ρ m, -m s^ = m × s]
     J1d = np.empty((len(M), 4, 6))
     J1d[:, :, :3] = -s1[:, 3, None, None] * M
