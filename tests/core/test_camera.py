@@ -10,6 +10,7 @@ from vislam_lib.core.camera import (
     observe,
     pi,
     pixels,
+    pixels_jacobian,
     stereo_depth_std,
     stereo_matrix,
     triangulate,
@@ -46,6 +47,25 @@ def test_dpi_dq_against_finite_differences(rng):
     for _ in range(5):
         q = np.append(rng.normal(size=3) + [0, 0, 5], 1.0)
         assert np.allclose(dpi_dq(q), fd_jacobian(pi, q), atol=1e-8)
+
+
+def test_pixels_jacobian_is_the_chain_through_dpi_dq(rng):
+    """The closed form (K A - z e₃ᵀA) / q₃ equals K dpi_dq(q) A, for the stereo K_s and for
+    rows of it, over a batch of points and any A, and against finite differences."""
+    Ks = stereo_matrix(K, 0.6)
+    q = np.concatenate([rng.normal(size=(7, 3)) + [0, 0, 6], np.ones((7, 1))], axis=1)
+    A = rng.normal(size=(7, 4, 5))
+    for Kr in (Ks, Ks[[0, 2, 1]]):
+        z = pi(q) @ Kr.T
+        J = pixels_jacobian(Kr @ A, z, A[:, 2], q[:, 2])
+        assert J.shape == (7, len(Kr), 5)
+        assert np.allclose(J, Kr @ dpi_dq(q) @ A, atol=1e-12)
+    x0 = rng.normal(size=5)
+    num = fd_jacobian(lambda x: pi(q[0] + A[0] @ (x - x0)) @ Ks.T, x0)
+    assert np.allclose(pixels_jacobian(Ks @ A[0], pi(q[0]) @ Ks.T, A[0, 2], q[0, 2]), num,
+                       atol=1e-6)
+    wrong = (Ks @ A[0] - (pi(q[0]) @ Ks.T)[:, None] * A[0, 3]) / q[0, 2]  # e₄ for e₃: fails
+    assert not np.allclose(wrong, num, atol=1e-6)
 
 
 def test_dpi_dq_erratum():

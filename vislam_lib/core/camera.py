@@ -22,6 +22,7 @@ __all__ = [
     "stereo_matrix",
     "pi",
     "dpi_dq",
+    "pixels_jacobian",
     "pixels",
     "observe",
     "Observation",
@@ -77,6 +78,15 @@ def dpi_dq(q) -> np.ndarray:
     J[..., 3, 2] = -q[..., 3] * inv3 * inv3
     ### END SOLUTION
     return J
+
+
+def pixels_jacobian(KA, z, a3, q3) -> np.ndarray:
+    """``K π'(q) A`` (..., r, k), the Jacobian of the pixels ``z = K π(q)`` (..., r) in
+    whatever q depends on through ``dq = A dx``, without a 4 x 4 :func:`dpi_dq` per point:
+    ``π'(q) = (I - π(q) e₃ᵀ) / q₃``, so ``K π'(q) A = (K A - z (e₃ᵀ A)) / q₃``. ``KA = K A``
+    (..., r, k), ``a3 = e₃ᵀ A`` (..., k), the depth q₃ (...); K any r x 4 (the stereo K_s, or
+    rows of it)."""
+    return (KA - z[..., :, None] * a3[..., None, :]) / q3[..., None, None]
 
 
 def pixels(K_s, p_cam) -> np.ndarray:

@@ -13,7 +13,7 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from ...core.camera import stereo_matrix
+from ...core.camera import pixels_jacobian, stereo_matrix
 from ...core.lie import exp_se3, inv_se3, log_se3
 from ...core.sym3 import inv_sym3
 from ...data import Dataset
@@ -196,21 +196,17 @@ def _residuals(prob: _TwoViewProblem, D, p, c, cut=None) -> _Residuals:
     C_pair = oTi @ inv_se3(D) @ X  # optical k -> optical k+1, (T-1, 4, 4)
     C, KC = C_pair[prob.pairs.step], (Ks @ C_pair)[prob.pairs.step]  # (n, 4, 4)
     q1 = np.einsum("nij,nj->ni", C, q0)
-    inv3 = 1.0 / q1[:, 2, None]
-    z1 = np.einsum("nij,nj->ni", KC, q0) * inv3  # K_s π(q1)
+    z1 = np.einsum("nij,nj->ni", KC, q0) / q1[:, 2, None]  # K_s π(q1)
     r1 = prob.pairs.z1 - z1
     r0[:, 2] -= c
     r1[:, 2] -= c
     s1 = q1 @ X.T  # homogeneous IMU coordinates at k+1, [s; ρ]
-    # K_s π'(q1) = (K_s - z1 e₃ᵀ) / q1₃ (π'(q) = (I - π(q) e₃ᵀ) / q₃, camera.dpi_dq), so the
-    # products with C's point columns and with oTi need no 4 x 4 Jacobian per point
-    J1p = KC - z1[:, :, None] * C[:, None, 2, :]
-    J1p *= inv3[:, :, None]
-    J1p = J1p[:, :, _POINT_COLUMNS]
-    M = z1[:, :, None] * -oTi[2, :3]
-    M += (Ks @ oTi)[:, :3]
-    M *= inv3[:, :, None]  # (n, 4, 3): the first 3 columns of K_s π'(q1) oTi (odot's
-    # last row is zero, so its last column multiplies nothing)
+    # K_s π'(q1) A = (K_s A - z1 e₃ᵀA) / q1₃ (camera.pixels_jacobian): the products with C's
+    # point columns and with oTi need no 4 x 4 Jacobian per point
+    J1p = pixels_jacobian(KC, z1, C[:, 2], q1[:, 2])[:, :, _POINT_COLUMNS]
+    # (n, 4, 3): the first 3 columns of K_s π'(q1) oTi (odot's last row is zero, so its last
+    # column multiplies nothing)
+    M = pixels_jacobian((Ks @ oTi)[:, :3], z1, oTi[2, :3], q1[:, 2])
     # -M [ρ I, -s^] (odot(s1)): a row m of M gives [-ρ m, -m s^ = m × s]
     J1d = np.empty((len(M), 4, 6))
     J1d[:, :, :3] = -s1[:, 3, None, None] * M
