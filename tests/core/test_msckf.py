@@ -11,7 +11,7 @@ import pytest
 from scipy import stats
 
 from vislam_lib.core.camera import dpi_dq, pi, stereo_matrix
-from vislam_lib.core.errors import InputError
+from vislam_lib.core.errors import FilterHealthError, InputError
 from vislam_lib.core.lie import exp_se3, hat
 from vislam_lib.core.metrics import ate, nees_band, nis_gate
 from vislam_lib.core.numdiff import fd_jacobian
@@ -23,10 +23,11 @@ from vislam_lib.core.slam.msckf import (
     _information,
     _Model,
     _rows_form_is_cheaper,
-    _schur_information,
+    _spd_solve,
     _stacked_rows,
     _Step,
     _support,
+    _track_covariances,
     _tracks_information,
     _triangulate_robustly,
     _update,
@@ -137,7 +138,7 @@ def test_null_space_update_equals_point_in_state_with_flat_prior():
     N = win.Sigma.shape[0]
     s = _support([rows])  # every clone's columns; the current pose's 6 carry nothing
     assert np.array_equal(s, np.arange(6, N))
-    Lam, eta = _information([_schur_information(*rows)], s)
+    Lam, eta = _information([rows], s)
     G, rt = _stacked_rows([rows], s)  # the Kalman form's rows carry the same information
     assert G.shape == (3 * n, N - 6) and np.allclose(G.T @ G, Lam, atol=1e-9 * np.abs(Lam).max())
     assert np.allclose(G.T @ rt, eta, atol=1e-9 * np.abs(eta).max())
@@ -149,7 +150,7 @@ def test_null_space_update_equals_point_in_state_with_flat_prior():
         step, np.r_[np.arange(n), 0, 0, 0][None], zpad, mpad, fp_, trip.copy())
     assert okp[0] and np.allclose(fp_, fhat) and np.isclose(nisp[0], nis[0])
     assert np.array_equal(_support([rowsp]), s)
-    Lamp, etap = _information([_schur_information(*rowsp)], s)
+    Lamp, etap = _information([rowsp], s)
     assert np.allclose(Lamp, Lam, atol=1e-9) and np.allclose(etap, eta, atol=1e-9)
     Gp, rtp = _stacked_rows([rowsp], s)
     assert np.allclose(Gp, G, atol=1e-12) and np.allclose(rtp, rt, atol=1e-12)
@@ -223,7 +224,9 @@ def test_update_over_part_of_the_window_equals_the_textbook_update(seen):
     Kg = np.linalg.solve(H @ S0 @ H.T + np.eye(len(r)), H @ S0).T
     S_post, delta = S0 - Kg @ H @ S0, Kg @ r
     assert np.abs(S_post - S0).max() > 1e-3 * np.abs(S0).max()  # the update is not a no-op
-    Lam, eta = _information([_schur_information(*rows)], s)
+    Lam, eta = _information([rows], s)
+    each = _information([tuple(x[i:i + 1] for x in rows) for i in range(2)], s)  # two parts
+    assert np.allclose(each[0], Lam, atol=1e-12) and np.allclose(each[1], eta, atol=1e-12)
     G, rt = _stacked_rows([rows], s)
     assert G.shape == (18, len(s))
     for form in (lambda w: _update(w, Lam, eta, s, 0), lambda w: _update_rows(w, G, rt, s, 0)):
@@ -234,6 +237,42 @@ def test_update_over_part_of_the_window_equals_the_textbook_update(seen):
         assert np.allclose(win.clones, exp_se3(delta[6:].reshape(-1, 6)) @ clones0, atol=1e-9)
     # the flop model: few rows favour the Kalman form, many rows over a full window the other
     assert _rows_form_is_cheaper(18, 30, 42) and not _rows_form_is_cheaper(900, 150, 162)
+
+
+def test_track_covariances_equal_the_entrywise_gather():
+    """The strided blocks of contiguous tracks (one padded past the window's end) and the
+    entry-by-entry gather of a track with a gap agree with Σ[cols, cols] at every sighting
+    that exists; padded sightings may read other finite entries."""
+    rng = np.random.default_rng(7)
+    c = 6
+    N = 6 + 6 * c
+    X = rng.standard_normal((N, N))
+    Sigma = X @ X.T
+    n = 4
+    for slot, mask in [
+        ([[0, 1, 2, 3], [2, 3, 4, 5], [4, 5, 5, 5]], [[1, 1, 1, 1], [1, 1, 1, 1], [1, 1, 0, 0]]),
+        ([[0, 1, 3, 4], [1, 2, 3, 3]], [[1, 1, 1, 1], [1, 1, 1, 0]]),  # a gap at clone 2
+    ]:
+        slot, mask = np.array(slot), np.array(mask, dtype=bool)
+        cols = (6 + 6 * slot[:, :, None] + np.arange(6)).reshape(len(slot), 6 * n)
+        Sc = _track_covariances(Sigma, slot, mask, cols)
+        want = Sigma[cols[:, :, None], cols[:, None, :]]
+        seen = np.repeat(mask, 6, axis=1)
+        pair = seen[:, :, None] & seen[:, None, :]
+        assert Sc.shape == want.shape and np.isfinite(Sc).all()
+        assert np.array_equal(Sc[pair], want[pair])
+
+
+def test_spd_solve_matches_solve_and_names_a_matrix_that_is_not_positive_definite():
+    rng = np.random.default_rng(8)
+    X = rng.standard_normal((3, 5, 5))
+    S = X @ np.swapaxes(X, 1, 2) + np.eye(5)
+    B = rng.standard_normal((3, 5, 4))
+    assert np.allclose(_spd_solve(S.copy(), B, "S"), np.linalg.solve(S, B))
+    S[1] = -S[1]
+    with pytest.raises(FilterHealthError, match=r"step 3: a track's S \(5x5\) is not positive "
+                       "definite"):
+        _spd_solve(S, B, "step 3: a track's S")
 
 
 def test_projection_removes_the_point_and_keeps_unit_noise():

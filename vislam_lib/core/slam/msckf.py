@@ -37,11 +37,13 @@ import warnings
 from functools import lru_cache
 
 import numpy as np
+from numpy.lib.stride_tricks import as_strided
 from scipy import stats
 from scipy.linalg import LinAlgError, LinAlgWarning, cholesky, lu_factor, lu_solve, solve_triangular
+from scipy.linalg.lapack import dpotrf, dpotrs
 from threadpoolctl import threadpool_limits
 
-from ..camera import TriangulationLimits, pi, triangulate
+from ..camera import TriangulationLimits, pixels_jacobian, triangulate
 from ..errors import FilterHealthError, InputError
 from ..lie import adjoint, exp_se3, hat, inv_se3
 from ..predict import check_motion
@@ -105,10 +107,10 @@ def triangulate_tracks(K_s, cam_T_imu, K, b, poses, z, mask=None, iterations: in
 
 def _triangulate(K_s, cam_T_imu, K, b, poses, z, mask=None, iterations: int = 4,
                  min_depth: float = 1.0, weigh=None, sigma_px: float = 1.0, C=None,
-                 imu_T_cam=None):
+                 imu_T_cam=None, P=None):
     """:func:`triangulate_tracks`, also returning the predicted pixels (g, n, 4) at f;
-    ``C`` (g, n, 4, 4): the optical_T_world of each sighting, and ``imu_T_cam``, when
-    known."""
+    ``C`` (g, n, 4, 4): the optical_T_world of each sighting, its ``P = K_s C`` and
+    ``imu_T_cam``, when known."""
     z = np.asarray(z, dtype=float)
     g = len(z)
     mask = np.ones(z.shape[:2], dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
@@ -122,9 +124,11 @@ def _triangulate(K_s, cam_T_imu, K, b, poses, z, mask=None, iterations: int = 4,
     f = np.einsum("gij,gj->gi", Tb[:, :3, :3], s) + Tb[:, :3, 3]
     if C is None:  # optical_T_world of each sighting
         C = np.asarray(cam_T_imu) @ inv_se3(poses)
+    P = np.asarray(K_s) @ C if P is None else P
+    D = C[..., 2, :]
     w = mask.astype(float)  # absent sightings weigh nothing
     for _ in range(iterations):
-        zp, H_f, _ = point_pixels(K_s, C, f)
+        zp, H_f, _ = _project(P, D, f)
         wi = w if weigh is None else w * weigh(np.sum((z - zp) ** 2, axis=-1) / sigma_px**2)
         J = (H_f * wi[..., None, None]).reshape(g, -1, 3)
         JtJ = np.swapaxes(J, 1, 2) @ H_f.reshape(g, -1, 3) + 1e-12 * np.eye(3)
@@ -133,9 +137,9 @@ def _triangulate(K_s, cam_T_imu, K, b, poses, z, mask=None, iterations: int = 4,
         f = f + step
         if np.abs(step).max() < 1e-9 * max(1.0, np.abs(f).max()):
             break
-    q = np.einsum("gnij,gj->gni", C[..., :, :3], f) + C[..., :, 3]
-    ok &= ((q[..., 2] > min_depth) | ~mask).all(axis=1) & np.isfinite(f).all(axis=1)
-    return f, ok, pi(q) @ np.asarray(K_s).T
+    zp, _, q3 = _project(P, D, f)
+    ok &= ((q3 > min_depth) | ~mask).all(axis=1) & np.isfinite(f).all(axis=1)
+    return f, ok, zp
 
 
 def point_pixels(K_s, C, f):
@@ -143,18 +147,24 @@ def point_pixels(K_s, C, f):
     C (..., n, 4, 4), with their Jacobian in f: ``(z (..., n, 4), H_f (..., n, 4, 3),
     q (..., n, 4))``; the point-only part of :func:`track_jacobians`.
 
-    ``H_f = K_s π'(q) C₃`` (C₃ = ``C[:, :3]``) written out: ``π'(q) = (I - π(q) e₃ᵀ) / q₃``
-    (:func:`~vislam_lib.core.camera.dpi_dq`), so ``H_f = (K_s C₃ - z (e₃ᵀ C₃)) / q₃``: one
+    ``H_f = K_s π'(q) C₃`` (C₃ = ``C[:, :3]``) written out by
+    :func:`~vislam_lib.core.camera.pixels_jacobian`: ``(K_s C₃ - z (e₃ᵀ C₃)) / q₃``, one
     product with ``K_s C`` instead of a 4 x 4 Jacobian per sighting (the tests check the two
     agree)."""
     C = np.asarray(C, dtype=float)
-    P = np.asarray(K_s) @ C  # (..., n, 4, 4): K_s C
-    u = np.einsum("...nij,...j->...ni", P[..., :, :3], f) + P[..., :, 3]  # K_s q
     q = np.einsum("...nij,...j->...ni", C[..., :, :3], f) + C[..., :, 3]
-    inv3 = 1.0 / q[..., 2]
-    z = u * inv3[..., None]  # K_s π(q)
-    H_f = (P[..., :, :3] - z[..., :, None] * C[..., None, 2, :3]) * inv3[..., None, None]
+    z, H_f, _ = _project(np.asarray(K_s) @ C, C[..., 2, :], f)
     return z, H_f, q
+
+
+def _project(P, D, f):
+    """:func:`point_pixels` from ``P = K C`` (..., n, r, 4) (K any r x 4: K_s, or its
+    compressed rows) and the depth rows ``D = e₃ᵀ C`` (..., n, 4), which do not change while
+    a point is fitted: ``(z (..., n, r), H_f (..., n, r, 3), q₃ (..., n))``."""
+    u = np.einsum("...nij,...j->...ni", P[..., :, :3], f) + P[..., :, 3]  # K q
+    q3 = np.einsum("...nj,...j->...n", D[..., :3], f) + D[..., 3]
+    z = u / q3[..., None]  # K π(q)
+    return z, pixels_jacobian(P[..., :, :3], z, D[..., :3], q3), q3
 
 
 def sighting_d2(K_s, cam_T_imu, poses, z, f, V, pose_covs=None, C=None):
@@ -238,9 +248,9 @@ class _Window:
 
     def retract(self, delta) -> None:
         """``T ← exp(δ^) T`` for the current pose and every clone."""
-        self.mu = exp_se3(delta[:6]) @ self.mu
-        d = delta[6:].reshape(-1, 6)
-        self.clones = np.einsum("nij,njk->nik", exp_se3(d), self.clones)
+        E = exp_se3(delta.reshape(-1, 6))  # (1 + c, 4, 4): the current pose's, then each clone's
+        self.mu = E[0] @ self.mu
+        self.clones = E[1:] @ self.clones
 
     def pose_covariance(self) -> np.ndarray:
         """(6, 6) in the series' convention (right perturbation): ``Ad(μ⁻¹) Σ Ad(μ⁻¹)ᵀ``."""
@@ -269,11 +279,16 @@ class _Model:
 
 class _Step:
     """One step's tracks are tested at its window ``win``, whose clones stay fixed until the
-    step's update: each clone's optical_T_world ``C`` (c, 4, 4) is computed once."""
+    step's update: each clone's optical_T_world ``C`` (c, 4, 4) is computed once, with
+    ``P = K_s C`` (c, 4, 4), its compressed stereo rows ``P3`` (c, 3, 4) and the depth rows
+    ``D = e₃ᵀ C`` (c, 4)."""
 
     def __init__(self, win: _Window, model: _Model, t: int):
         self.win, self.model, self.t = win, model, t
         self.C = model.cam_T_imu @ inv_se3(win.clones)
+        self.P = model.K_s @ self.C
+        self.P3 = stereo_rows(self.P)
+        self.D = self.C[:, 2]
 
 
 def _tracks_information(step: _Step, steps, z, mask, f, ok):
@@ -284,7 +299,7 @@ def _tracks_information(step: _Step, steps, z, mask, f, ok):
     :func:`triangulate_tracks`): ``(rows, ok (g,), nis (g,), info (g, 3, 3))``, rows the
     whitened ``(H_pose (p, n, 3, 6), H_f (p, n, 3, 3), r (p, n, 3), A (p, 3, 3), mask (p, n),
     cols (p, 6n))`` of the p tracks that pass, in order (None when none triangulates), over
-    the columns ``cols`` of Σ (its sightings' clones), for :func:`_schur_information` or
+    the columns ``cols`` of Σ (its sightings' clones), for :func:`_information` or
     :func:`_schur_rows`. ok: the point triangulated and its NIS passes the χ² gate of ``3 nᵢ - 3``
     degrees of freedom (nᵢ its sightings); info ``A = H_fᵀ H_f`` (whitened) the pixels'
     information on the point.
@@ -298,8 +313,9 @@ def _tracks_information(step: _Step, steps, z, mask, f, ok):
     6 x 6 block per sighting). The NIS ``r₂ᵀ (I + Q₂ᵀ M Q₂)⁻¹ r₂`` with
     ``M = H_x Σ_c H_xᵀ`` is the generalized least-squares residual of r against H_f with the
     weight ``(I + M)⁻¹``: ``|ỹ|² - (F̃ᵀ ỹ)ᵀ (F̃ᵀ F̃)⁻¹ F̃ᵀ ỹ``, ``ỹ = L⁻¹ r``, ``F̃ = L⁻¹ H_f``,
-    ``L Lᵀ = I + M``. A padded sighting enters as zero rows of H_f, H_x and r, which add
-    nothing to any of these."""
+    ``L Lᵀ = I + M``, all from ``X = (I + M)⁻¹ [r, H_f]`` (``|ỹ|² = rᵀ X_r``,
+    ``F̃ᵀ ỹ = H_fᵀ X_r``, ``F̃ᵀ F̃ = H_fᵀ X_f``). A padded sighting enters as zero rows of H_f,
+    H_x and r, which add nothing to any of these."""
     win, model = step.win, step.model
     gate_p, weigh = model.gate_p, model.weigh
     g0, n = steps.shape
@@ -310,8 +326,8 @@ def _tracks_information(step: _Step, steps, z, mask, f, ok):
     slot = np.searchsorted(win.steps, steps[tri])
     z, f, mask = z[tri], f[tri], mask[tri]
     g = len(tri)
-    zp, Hf, _ = point_pixels(model.K_s, step.C[slot], f)  # compressed to 3 rows (V = σ²I)
-    Hf, r = stereo_rows(Hf.reshape(g * n, 4, 3)), stereo_rows((z - zp).reshape(g * n, 4))
+    zp, Hf, _ = _project(step.P3[slot], step.D[slot], f)  # compressed to 3 rows (V = σ²I)
+    Hf, r = Hf.reshape(g * n, 3, 3), stereo_rows(z.reshape(g * n, 4)) - zp.reshape(g * n, 3)
     w = (1.0 / np.sqrt(model.Vd)) * mask.reshape(-1, 1)  # whiten; padding: 0
     if weigh is not None:  # a robust model: sighting i has the noise V / wᵢ
         w = w * np.sqrt(weigh(np.sum((r * w) ** 2, axis=1)))[:, None]
@@ -319,24 +335,18 @@ def _tracks_information(step: _Step, steps, z, mask, f, ok):
     Hp = pose_jacobian(Hf, f)  # (g, n, 3, 6), whitened as H_f is
     r = (r * w).reshape(g, n, 3)
     cols = (6 + 6 * slot[:, :, None] + np.arange(6)).reshape(g, 6 * n)
-    c = len(win.clones)  # Σ_c of each track, gathered by 6 x 6 clone blocks: (g, 6n, 6n)
-    blocks = win.Sigma[6:, 6:].reshape(c, 6, c, 6)[slot[:, :, None], :, slot[:, None, :], :]
-    Sc = np.swapaxes(blocks, 2, 3).reshape(g, 6 * n, 6 * n)
+    Sc = _track_covariances(win.Sigma, slot, mask, cols)  # Σ_c of each track: (g, 6n, 6n)
     HS = (Hp @ Sc.reshape(g, n, 6, 6 * n)).reshape(g, 3 * n, n, 6)  # H_x Σ_c
     M = np.swapaxes(np.swapaxes(HS, 1, 2) @ np.swapaxes(Hp, -1, -2), 1, 2)  # H_x Σ_c H_xᵀ
     M = np.ascontiguousarray(M).reshape(g, 3 * n, 3 * n)
     M[:, np.arange(3 * n), np.arange(3 * n)] += 1.0
-    try:
-        L = np.linalg.cholesky(M)
-    except np.linalg.LinAlgError as err:
-        raise FilterHealthError(f"step {step.t}: the innovation covariance of a track "
-                                "is not positive definite") from err
-    Y = np.linalg.solve(L, np.concatenate([r.reshape(g, 3 * n, 1), Hf.reshape(g, 3 * n, 3)],
-                                          axis=-1))
-    y, F = Y[..., 0], Y[..., 1:]
-    Fy = np.einsum("gma,gm->ga", F, y)
-    nis = np.einsum("gm,gm->g", y, y) - np.einsum(
-        "ga,ga->g", Fy, np.einsum("gab,gb->ga", inv_sym3(np.swapaxes(F, 1, 2) @ F), Fy))
+    Hr = np.concatenate([r.reshape(g, 3 * n, 1), Hf.reshape(g, 3 * n, 3)], axis=-1)
+    X = _spd_solve(M, Hr, f"step {step.t}: the innovation covariance of a track")
+    Fy = np.einsum("gma,gm->ga", Hr[..., 1:], X[..., 0])  # F̃ᵀ ỹ = H_fᵀ (I + M)⁻¹ r
+    FF = np.swapaxes(Hr[..., 1:], 1, 2) @ X[..., 1:]  # F̃ᵀ F̃ = H_fᵀ (I + M)⁻¹ H_f
+    nis = np.einsum("gm,gm->g", Hr[..., 0], X[..., 0]) - np.einsum(
+        "ga,ga->g", Fy, np.einsum("gab,gb->ga", inv_sym3(0.5 * (FF + np.swapaxes(FF, 1, 2))),
+                                  Fy))
     dof = 3 * mask.sum(axis=1) - 3
     if gate_p is not None:
         ok[tri] = nis <= np.array([_chi2_ppf(gate_p, int(d)) for d in dof])
@@ -347,6 +357,47 @@ def _tracks_information(step: _Step, steps, z, mask, f, ok):
     return (Hp[keep], Hf[keep], r[keep], A[keep], mask[keep], cols[keep]), ok, out_nis, out_info
 
 
+def _track_covariances(Sigma, slot, mask, cols) -> np.ndarray:
+    """(g, 6n, 6n): the window's covariance Σ (N, N) over the columns ``cols`` (g, 6n) of g
+    tracks' sightings (clones ``slot`` (g, n); ``mask`` (g, n) the sightings that exist).
+
+    A track's sightings are its clones ``a, a+1, ...`` (one clone per step, and a track is
+    used when it ends), so its block is one contiguous square of Σ: read as a strided view
+    (one copy of each block, where gathering each entry by its index costs several times as
+    much). A padded sighting then reads the next clone's entries, or zeros past the window's
+    end, instead of its track's last clone: any finite value does, as its rows of H_x are
+    zero. Tracks with a gap (or a slot out of order) are gathered entry by entry."""
+    g, n = slot.shape
+    a = slot[:, 0]
+    if not ((slot == a[:, None] + np.arange(n)) | ~mask).all():
+        return Sigma[cols[:, :, None], cols[:, None, :]]
+    N, m = len(Sigma), 6 * n
+    start = 6 * (N + 1)  # Σ's entry (6, 6), the first clone's
+    step = 6 * (N + 1)  # one clone further along the diagonal
+    end = start + step * int(a.max()) + (m - 1) * (N + 1) + 1  # past the last entry read
+    flat = np.ascontiguousarray(Sigma).ravel()
+    if end > flat.size:
+        flat = np.concatenate([flat, np.zeros(end - flat.size)])
+    s8 = flat.itemsize
+    V = as_strided(flat[start:], shape=(int(a.max()) + 1, m, m),
+                   strides=(step * s8, N * s8, s8), writeable=False)
+    return V[a]
+
+
+def _spd_solve(S, B, what: str) -> np.ndarray:
+    """``S⁻¹ B`` (g, m, k) for symmetric positive-definite S (g, m, m) (overwritten): one
+    Cholesky factorization and its two triangular solves each (LAPACK potrf, potrs), where
+    ``np.linalg.solve`` would factor each S by LU; a FilterHealthError names ``what`` when an
+    S is not positive definite."""
+    X = np.empty_like(B)
+    for i in range(len(S)):
+        L, info = dpotrf(S[i].T, lower=1, clean=0, overwrite_a=1)  # S[i].T: Fortran order
+        if info != 0:
+            raise FilterHealthError(f"{what} ({len(L)}x{len(L)}) is not positive definite")
+        X[i], info = dpotrs(L, B[i], lower=1)
+    return X
+
+
 def _schur_parts(Hp, Hf, r, A):
     """``(B = H_fᵀ H_x (g, 3, 6n), A⁻¹ B, A⁻¹ c)`` of whitened tracks
     (:func:`_tracks_information`)."""
@@ -354,20 +405,6 @@ def _schur_parts(Hp, Hf, r, A):
     B = np.swapaxes(np.swapaxes(Hf, -1, -2) @ Hp, 1, 2).reshape(g, 3, 6 * n)
     Ainv = inv_sym3(A)
     return B, Ainv @ B, np.einsum("gab,gb->ga", Ainv, np.einsum("gnia,gni->ga", Hf, r))
-
-
-def _schur_information(Hp, Hf, r, A, mask, cols):
-    """``(Λ (g, 6n, 6n), η (g, 6n), cols)`` of whitened tracks: ``Λ = H_xᵀ H_x - Bᵀ A⁻¹ B``,
-    ``η = H_xᵀ r - Bᵀ A⁻¹ c`` (:func:`_tracks_information`)."""
-    g, n = Hp.shape[:2]
-    B, AiB, Aic = _schur_parts(Hp, Hf, r, A)
-    Lam = -np.swapaxes(B, 1, 2) @ AiB
-    Lam5 = Lam.reshape(g, n, 6, n, 6)
-    k = np.arange(n)
-    Lam5[:, k, :, k, :] += np.swapaxes(np.swapaxes(Hp, -1, -2) @ Hp, 0, 1)  # H_xᵀ H_x
-    eta = (np.swapaxes(Hp, -1, -2) @ r[..., None]).reshape(g, 6 * n) \
-        - np.einsum("gai,ga->gi", B, Aic)
-    return Lam, eta, cols
 
 
 def _schur_rows(Hp, Hf, r, A, mask, cols):
@@ -398,19 +435,38 @@ def _index(s):
     return slice(int(s[0]), int(s[-1]) + 1) if s[-1] - s[0] + 1 == len(s) else s
 
 
-def _information(tracks, s):
-    """``(Λ (k, k), η (k,))``: the tracks' information summed over the columns s (k,) of Σ
-    (:func:`_support`); ``tracks`` a list of ``(lam (g, 6n, 6n), eta (g, 6n), cols (g, 6n))``,
-    each over the columns ``cols`` of Σ (a padded sighting's rows and columns are zero, so
-    summing duplicates is exact)."""
+def _information(parts, s):
+    """``(Λ (k, k), η (k,))``: the information of the kept tracks ``parts`` (whitened rows,
+    :func:`_tracks_information`) summed over the columns s (k,) of Σ (:func:`_support`):
+    ``Λ = Σ H_xᵀ H_x - Σ Bᵀ A⁻¹ B``, ``η = Σ H_xᵀ r - Σ Bᵀ A⁻¹ c``, each track's point
+    marginalized by its Schur complement (``B = H_fᵀ H_x``, ``c = H_fᵀ r``). ``H_xᵀ H_x`` is
+    one 6 x 6 block per sighting, on its clone's diagonal block; each track's B (3, 6n) is
+    laid over the k columns as ``B̄`` (k, 3) (a track sees a clone at most once, so its
+    sightings' columns are distinct; a padded sighting is left out), and the sum over tracks
+    of ``B̄ A⁻¹ B̄ᵀ`` is one product of their side-by-side columns."""
     k = len(s)
-    pos = [np.searchsorted(s, c) for _, _, c in tracks]
-    idx = np.concatenate([(c[:, :, None] * k + c[:, None, :]).ravel() for c in pos])
-    lam = np.concatenate([lm.ravel() for lm, _, _ in tracks])
-    Lam = np.bincount(idx, weights=lam, minlength=k * k).reshape(k, k)
-    eta = np.bincount(np.concatenate([c.ravel() for c in pos]),
-                      weights=np.concatenate([e.ravel() for _, e, _ in tracks]), minlength=k)
-    return Lam, eta
+    Bs, Ws, idx, lam, at, eta = [], [], [], [], [], []
+    for Hp, Hf, r, A, mask, cols in parts:
+        g, n = mask.shape
+        B, AiB, Aic = _schur_parts(Hp, Hf, r, A)
+        gi, ni = np.nonzero(mask)  # the sightings that exist
+        p = np.searchsorted(s, cols).reshape(g, n, 6)[gi, ni]  # (S, 6): their columns in s
+        for X, out in ((B, Bs), (AiB, Ws)):
+            Xd = np.zeros((g, k, 3))
+            Xd[gi[:, None], p] = np.swapaxes(X, 1, 2).reshape(g, n, 6, 3)[gi, ni]
+            out.append(Xd)
+        Ht = np.swapaxes(Hp, -1, -2)[gi, ni]  # (S, 6, 3)
+        idx.append((p[:, :, None] * k + p[:, None, :]).ravel())
+        lam.append((Ht @ Hp[gi, ni]).ravel())  # H_xᵀ H_x, one block per sighting
+        at.append(p.ravel())
+        eta.append(((Ht @ r[gi, ni, :, None])[..., 0]
+                    - np.einsum("gai,ga->gi", B, Aic).reshape(g, n, 6)[gi, ni]).ravel())
+    Bd = np.concatenate(Bs)  # (G, k, 3): every track
+    Wd = np.concatenate(Ws)
+    Lam = np.bincount(np.concatenate(idx), weights=np.concatenate(lam), minlength=k * k)
+    Lam = Lam.reshape(k, k) - np.swapaxes(Bd, 0, 1).reshape(k, -1) @ \
+        np.swapaxes(Wd, 0, 1).reshape(k, -1).T
+    return Lam, np.bincount(np.concatenate(at), weights=np.concatenate(eta), minlength=k)
 
 
 def _stacked_rows(parts, s):
@@ -518,10 +574,10 @@ def _triangulate_robustly(step: _Step, steps, z, mask):
     ``(f (g, 3), ok (g,), mask (g, n))``, ok False where fewer than 2 sightings remain."""
     win, m = step.win, step.model
     slot = np.searchsorted(win.steps, steps)
-    poses, C = win.clones[slot], step.C[slot]
+    poses, C, P = win.clones[slot], step.C[slot], step.P[slot]
     kw = dict(min_depth=m.config.limits.min_depth, weigh=m.weigh, sigma_px=m.config.sigma_px,
               imu_T_cam=m.imu_T_cam)
-    f, ok, zp = _triangulate(m.K_s, m.cam_T_imu, m.K, m.b, poses, z, mask, C=C, **kw)
+    f, ok, zp = _triangulate(m.K_s, m.cam_T_imu, m.K, m.b, poses, z, mask, C=C, P=P, **kw)
     todo = np.flatnonzero(ok)
     for _ in range(GROSS_ROUNDS):  # the sighting farthest from its point, if a gross error
         e = stereo_rows((z[todo] - zp[todo]).reshape(-1, 4)) ** 2 / m.Vd  # its NIS is at most
@@ -541,7 +597,8 @@ def _triangulate_robustly(step: _Step, steps, z, mask):
         mask = mask.copy()
         mask[todo, worst] = False
         f[todo], ok[todo], zp[todo] = _triangulate(m.K_s, m.cam_T_imu, m.K, m.b, poses[todo],
-                                                   z[todo], mask[todo], C=C[todo], **kw)
+                                                   z[todo], mask[todo], C=C[todo], P=P[todo],
+                                                   **kw)
         ok &= mask.sum(axis=1) >= 2
         todo = todo[ok[todo]]
     return f, ok, mask
@@ -612,7 +669,7 @@ class _Book:
             used = tg.ids[sel][ok]  # both halves of a track: the map keeps the second's point
             c["reinitialized"] += int(np.isfinite(self.landmarks[np.unique(used), 0]).sum())
             self.landmarks[used] = f[ok]
-            self.lm_covs[used] = np.linalg.inv(info[ok])
+            self.lm_covs[used] = inv_sym3(info[ok])
         bad = tri & ~ok
         return list(zip(sel[bad], mask[bad], strict=True))
 
@@ -684,8 +741,7 @@ def _run(ds, config, window, progress, T0) -> SlamResult:
             if _rows_form_is_cheaper(book.m, len(s), win.Sigma.shape[0]):
                 _update_rows(win, *_stacked_rows(book.parts, s), s, t)
             else:
-                _update(win, *_information([_schur_information(*p) for p in book.parts], s),
-                        s, t)
+                _update(win, *_information(book.parts, s), s, t)
             update_time[t] = time.perf_counter() - t0
         if oldest is not None:
             win.drop_oldest()
