@@ -345,8 +345,7 @@ def _tracks_information(step: _Step, steps, z, mask, f, ok):
     Fy = np.einsum("gma,gm->ga", Hr[..., 1:], X[..., 0])  # F̃ᵀ ỹ = H_fᵀ (I + M)⁻¹ r
     FF = np.swapaxes(Hr[..., 1:], 1, 2) @ X[..., 1:]  # F̃ᵀ F̃ = H_fᵀ (I + M)⁻¹ H_f
     nis = np.einsum("gm,gm->g", Hr[..., 0], X[..., 0]) - np.einsum(
-        "ga,ga->g", Fy, np.einsum("gab,gb->ga", inv_sym3(0.5 * (FF + np.swapaxes(FF, 1, 2))),
-                                  Fy))
+        "ga,ga->g", Fy, solve_sym3(0.5 * (FF + np.swapaxes(FF, 1, 2)), Fy))
     dof = 3 * mask.sum(axis=1) - 3
     if gate_p is not None:
         ok[tri] = nis <= np.array([_chi2_ppf(gate_p, int(d)) for d in dof])
