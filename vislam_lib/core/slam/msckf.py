@@ -43,7 +43,7 @@ from scipy.linalg import LinAlgError, LinAlgWarning, cholesky, lu_factor, lu_sol
 from scipy.linalg.lapack import dpotrf, dpotrs
 from threadpoolctl import threadpool_limits
 
-from ..camera import TriangulationLimits, pixels_jacobian, triangulate
+from ..camera import TriangulationLimits, pi, pixels_jacobian, triangulate
 from ..errors import FilterHealthError, InputError
 from ..lie import adjoint, exp_se3, hat, inv_se3
 from ..predict import check_motion
@@ -151,10 +151,10 @@ def point_pixels(K_s, C, f):
     :func:`~vislam_lib.core.camera.pixels_jacobian`: ``(K_s C₃ - z (e₃ᵀ C₃)) / q₃``, one
     product with ``K_s C`` instead of a 4 x 4 Jacobian per sighting (the tests check the two
     agree)."""
-    C = np.asarray(C, dtype=float)
+    C, K_s = np.asarray(C, dtype=float), np.asarray(K_s)
     q = np.einsum("...nij,...j->...ni", C[..., :, :3], f) + C[..., :, 3]
-    z, H_f, _ = _project(np.asarray(K_s) @ C, C[..., 2, :], f)
-    return z, H_f, q
+    z = pi(q) @ K_s.T
+    return z, pixels_jacobian(K_s @ C[..., :, :3], z, C[..., 2, :3], q[..., 2]), q
 
 
 def _project(P, D, f):
