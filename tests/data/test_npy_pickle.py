@@ -121,6 +121,7 @@ def _variant(drive, tmp_path, **change):
     ({"K_r": lambda K: K * [[1.1], [1], [1]]}, "K_r", "fsu"),
     ({"extR_T_imu": lambda E: E @ np.diag([1.0, -1.0, -1.0, 1.0])}, "extR_T_imu", "rotated"),
     ({"features": lambda F: F[:, :, :-1]}, "features", "shape"),
+    ({"features": lambda F: F.astype(str)}, "features", "a numeric array"),
     ({"timestamps": lambda t: t[::-1].copy()}, "timestamps", "do not increase"),
 ])
 def test_a_malformed_file_names_the_key(drive, tmp_path, change, key, found):
@@ -129,6 +130,11 @@ def test_a_malformed_file_names_the_key(drive, tmp_path, change, key, found):
         load(path, quiet=True)
     msg = str(err.value)
     assert "\n" not in msg and f"key '{key}'" in msg and found in msg, msg
+
+
+def test_features_stored_as_float32_load_as_the_float64_ones(drive, as_npz, tmp_path):
+    _same(load(_variant(drive, tmp_path, features=lambda F: F.astype(np.float32)), quiet=True),
+          as_npz)
 
 
 def test_not_a_pickled_dict(tmp_path):

@@ -99,7 +99,9 @@ def load_npy(path, extrinsic: str = "auto", *, quiet: bool = False, name: str | 
     if not isinstance(F, np.ndarray) or F.ndim != 3 or F.shape[0] != 4 or F.shape[2] != T:
         fail(path, "features", f"an array of shape (4, M, {T})",
              f"{type(F).__name__} of shape {getattr(F, 'shape', None)}")
-    obs_step, obs_landmark, obs_z, M = _sparse(F.astype(np.float64), path)
+    if F.dtype.kind not in "fiu":
+        fail(path, "features", "a numeric array", f"an array of dtype {F.dtype}")
+    obs_step, obs_landmark, obs_z, M = _sparse(F, path)  # read as stored: no float64 copy
     obs_z[:, 2] += K_l[0, 2] - K_r[0, 2]  # one cu for both images
     _check_pixels(obs_step, obs_landmark, obs_z, path, {})
     meta = {"format": "npy-pickle", "extrinsic_readings": list(NPY_READINGS),
