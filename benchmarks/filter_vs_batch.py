@@ -8,7 +8,8 @@ Part 1, accuracy: on ``--seeds`` default drives (``vislam simulate --seed N``: �
 each with and without the second-order observation terms (``SlamConfig(second_order=True)``),
 the invariant MSCKF (``vislam run``'s default), and the batch optimum (GTSAM
 Levenberg–Marquardt); ATE (m, SE(3)-aligned) per seed, its ratio to the batch (mean and
-worst) and the CPU times.
+worst) and the CPU times; then the same with a similarity alignment (``align="sim3"``: a
+global scale error freed too), with each estimator's range of fitted scales.
 Part 2, consistency: ``--mc`` Monte Carlo runs of ``--mc-steps`` steps per filter, from an
 initial pose drawn from the filter's prior: the ANEES of the 6-dof pose error against the
 95 % band of χ²₆ averaged over the runs.
@@ -50,6 +51,7 @@ def accuracy(seeds, steps, filters=FILTERS):
 
     rows = {name: [] for name in [*filters, "batch optimum"]}
     times = {name: [] for name in rows}
+    sim3 = {name: [] for name in rows}  # (ATE, scale) with a similarity alignment
     for seed in seeds:
         ds = simulate(n_steps=steps, seed=seed)
         for name, kw in filters.items():
@@ -57,10 +59,12 @@ def accuracy(seeds, steps, filters=FILTERS):
             r = run_filter(ds, kw)
             times[name].append(time.process_time() - t)
             rows[name].append(ate(r.poses, ds.gt_poses).rmse)
+            sim3[name].append(_sim3(r.poses, ds.gt_poses))
         t = time.process_time()
         r = batch_optimum(ds, SlamConfig(sigma_px=1.0))
         times["batch optimum"].append(time.process_time() - t)
         rows["batch optimum"].append(ate(r.poses, ds.gt_poses).rmse)
+        sim3["batch optimum"].append(_sim3(r.poses, ds.gt_poses))
         print(f"seed {seed}: " + ", ".join(f"{n} {v[-1]:.3f} m" for n, v in rows.items()),
               flush=True)
     b = np.array(rows["batch optimum"])
@@ -71,6 +75,19 @@ def accuracy(seeds, steps, filters=FILTERS):
         ratio = np.array(v) / b
         print(f"{name:24s} {np.mean(v):9.3f} {ratio.mean():11.2f} {ratio.max():12.2f} "
               f"{np.mean(times[name]):8.1f}s")
+    b3 = np.array([a for a, _ in sim3["batch optimum"]])
+    print("\nthe same with a similarity alignment (a global scale error freed too)")
+    print(f"{'estimator':24s} {'mean ATE':>9s} {'mean ratio':>11s} {'worst ratio':>12s} "
+          f"{'scales (min, max)':>18s}")
+    for name, v in sim3.items():
+        a, s = np.array(v).T
+        print(f"{name:24s} {a.mean():9.3f} {(a / b3).mean():11.2f} {(a / b3).max():12.2f} "
+              f"  {s.min():.5f}, {s.max():.5f}")
+
+
+def _sim3(est, gt) -> tuple[float, float]:
+    r = ate(est, gt, align="sim3")
+    return r.rmse, float(r.s)
 
 
 def consistency(runs, steps, filters=FILTERS):
@@ -91,7 +108,7 @@ def main():
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("--seeds", type=int, default=10)
     p.add_argument("--steps", type=int, default=1000)
-    p.add_argument("--mc", type=int, default=25)
+    p.add_argument("--mc", type=int, default=25, help="Monte Carlo runs (0: none)")
     p.add_argument("--mc-steps", type=int, default=500)
     p.add_argument("--skip-accuracy", action="store_true")
     p.add_argument("--only", nargs="+", choices=list(FILTERS), metavar="FILTER",
@@ -100,7 +117,8 @@ def main():
     filters = {k: FILTERS[k] for k in a.only} if a.only else FILTERS
     if not a.skip_accuracy:
         accuracy(range(a.seeds), a.steps, filters)
-    consistency(a.mc, a.mc_steps, filters)
+    if a.mc > 0:
+        consistency(a.mc, a.mc_steps, filters)
 
 
 if __name__ == "__main__":
