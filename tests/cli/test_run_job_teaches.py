@@ -205,6 +205,21 @@ def test_the_figure_shows_the_figures_of_merit_a_top_down_and_a_time_panel(slam_
     assert {"ground truth", "dead reckoning", "SLAM"} <= labels
 
 
+def test_the_error_panel_leaves_out_a_start_exact_up_to_rounding(drive):
+    """An estimate that starts at the true pose up to rounding (1e-17 m, as the batch optimum
+    does) must not stretch the log axis of the error panel down to 1e-17."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    ds = load(drive, quiet=True)
+    est = ds.gt_poses.copy()
+    est[:, 0, 3] += np.r_[1e-17, np.full(ds.n_steps - 1, 0.05)]
+    fig = draw_run_figure(ds, est, label="batch optimum")
+    FigureCanvasAgg(fig).draw()
+    err = fig.axes[-1]
+    assert err.get_ylabel() == "position error (m)" and err.get_yscale() == "log"
+    assert err.get_ylim()[0] > 1e-6, err.get_ylim()
+
+
 def test_far_landmarks_do_not_shrink_the_drive(drive, caplog):
     """A map with points kilometres away (far tracks are fitted): the top-down view stays the
     drive's, with a margin, and the legend says how many points lie beyond that box; the

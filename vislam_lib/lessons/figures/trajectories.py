@@ -148,6 +148,11 @@ def run_figure_title(figures: dict, label: str = "estimate") -> str:
     return "   ·   ".join(parts)
 
 
+#: position errors below this (m) are rounding, not error: the run figure's log axis leaves them
+#: out (a pose of a 1 km drive carries about 1e-13 m of rounding)
+EXACT_M = 1e-9
+
+
 def draw_run_figure(ds, est, dead_reckoning=None, landmarks=None, covs=None,
                     title: str | None = None, label: str = "estimate", figures: dict | None = None):
     """The figure of ``vislam run`` (a matplotlib ``Figure``, no pyplot): the figures of
@@ -208,7 +213,8 @@ def draw_run_figure(ds, est, dead_reckoning=None, landmarks=None, covs=None,
             if name == "ground truth":
                 continue
             e = np.linalg.norm(np.asarray(poses)[:, :3, 3] - gt_p, axis=1)
-            e = np.where(e > 0, e, np.nan)  # log scale: the exact start is not drawn
+            # log scale: an error below EXACT_M (the start, exact up to rounding) is not drawn
+            e = np.where(e > EXACT_M, e, np.nan)
             err.plot(t, e, lw=1.3, label=name, **TRAJECTORY_STYLES.get(name, {}))
         err.set_yscale("log")
         err.set_ylabel("position error (m)")
