@@ -99,9 +99,7 @@ def load_npy(path, extrinsic: str = "auto", *, quiet: bool = False, name: str | 
     if not isinstance(F, np.ndarray) or F.ndim != 3 or F.shape[0] != 4 or F.shape[2] != T:
         fail(path, "features", f"an array of shape (4, M, {T})",
              f"{type(F).__name__} of shape {getattr(F, 'shape', None)}")
-    if F.dtype.kind not in "fiu":
-        fail(path, "features", "a numeric array", f"an array of dtype {F.dtype}")
-    obs_step, obs_landmark, obs_z, M = _sparse(F, path)  # read as stored: no float64 copy
+    obs_step, obs_landmark, obs_z, M = _sparse(_numeric(F, path, "features"), path)
     obs_z[:, 2] += K_l[0, 2] - K_r[0, 2]  # one cu for both images
     _check_pixels(obs_step, obs_landmark, obs_z, path, {})
     meta = {"format": "npy-pickle", "extrinsic_readings": list(NPY_READINGS),
@@ -159,12 +157,17 @@ def _read_dict(path: Path) -> dict:
 
 
 # ---------------------------------------------------------------- the arrays
-def _numbers(d, path, key) -> np.ndarray:
-    a = d[key]
+def _numeric(a, path, key) -> np.ndarray:
+    """``a`` itself, refused unless it is an array of numbers (read as stored: no copy, as the
+    dense features array is large)."""
     if not isinstance(a, np.ndarray) or a.dtype.kind not in "fiu":
         fail(path, key, "a numeric array", f"{type(a).__name__}"
              + (f" of dtype {a.dtype}" if isinstance(a, np.ndarray) else ""))
-    a = a.astype(np.float64)
+    return a
+
+
+def _numbers(d, path, key) -> np.ndarray:
+    a = _numeric(d[key], path, key).astype(np.float64)
     if not np.isfinite(a).all():
         fail(path, key, "finite values", "NaN or infinity")
     return a
